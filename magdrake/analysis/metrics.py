@@ -1,0 +1,45 @@
+"""Error statistics of the paper's eqs. 1-3.
+
+Position error e_p(k) = p_true(k) - p_ref(k) per axis and Euclidean |e_p|; orientation error
+e_o(k) = angle between the true and the reference moment directions.  For each,
+e_max = max_k |e_k| and e_avg = sqrt(mean_k e_k^2) (RMS, eq. 3).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def angle_between_deg(a, b) -> np.ndarray:
+    """Angle in degrees between row vectors of ``a`` and ``b`` (K, 3); robust near 0 and 180."""
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    cross = np.linalg.norm(np.cross(a, b), axis=1)
+    dot = np.einsum("ij,ij->i", a, b)
+    return np.degrees(np.arctan2(cross, dot))
+
+
+def rms(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x**2))) if x.size else float("nan")
+
+
+def pose_error_stats(p_true, p_ref, d_true=None, d_ref=None) -> dict:
+    """Eqs. 1-3 for a position track (K, 3) and optionally a direction track (K, 3).
+
+    Returns ``position_rms_m``, ``position_max_m`` (Euclidean), per-axis RMS
+    ``position_rms_xyz_m`` and, with directions, ``orientation_rms_deg``, ``orientation_max_deg``.
+    """
+    p_true = np.atleast_2d(np.asarray(p_true, float))
+    p_ref = np.atleast_2d(np.asarray(p_ref, float))
+    e = p_true - p_ref
+    d = np.linalg.norm(e, axis=1)
+    out = {
+        "position_rms_m": rms(d),
+        "position_max_m": float(np.max(d)) if d.size else float("nan"),
+        "position_rms_xyz_m": [rms(e[:, i]) for i in range(3)],
+    }
+    if d_true is not None and d_ref is not None:
+        ang = angle_between_deg(d_true, d_ref)
+        out["orientation_rms_deg"] = rms(ang)
+        out["orientation_max_deg"] = float(np.max(ang)) if ang.size else float("nan")
+    return out

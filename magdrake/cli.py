@@ -1,0 +1,134 @@
+"""The ``magdrake`` command line.
+
+  magdrake list                               bundled scenarios, one line each
+  magdrake check SCENARIO [--set k=v ...]     validate without running
+  magdrake run [SCENARIO] [--out DIR] [--set k=v ...] [--duration S] [--meshcat]
+
+SCENARIO is a bundled name or a path to a YAML file; ``run`` without one uses the bundled
+default.  User errors end with a one-paragraph message and exit code 2, never a traceback;
+a diverged or failed run exits 1 after writing what it logged.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIO = "demo_capsule_helmholtz"
+
+
+def _overrides(args) -> list[str]:
+    sets = list(args.set or [])
+    if getattr(args, "duration", None) is not None:
+        sets.append(f"simulation.duration={args.duration}")
+    return sets
+
+
+def _cmd_list(args) -> int:
+    from .scenario_io import bundled_scenarios
+
+    items = bundled_scenarios()
+    width = max((len(n) for n in items), default=0)
+    for name, desc in items.items():
+        mark = " (default)" if name == DEFAULT_SCENARIO else ""
+        print(f"{name.ljust(width)}  {desc}{mark}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from .scenario_io import load_scenario
+
+    s = load_scenario(args.scenario, _overrides(args))
+    print(f"{args.scenario}: ok ({len(s.robots)} robot(s), {len(s.actuators)} actuator(s), "
+          f"{s.simulation.duration} s at time step {s.simulation.time_step} s)")
+    return 0
+
+
+def _progress_printer(quiet: bool):
+    if quiet or not sys.stderr.isatty():
+        return None
+    start = time.perf_counter()
+
+    def show(t, duration, wall):
+        rtf = t / wall if wall > 0 else 0.0
+        eta = (duration - t) / rtf if rtf > 0 else float("inf")
+        frac = t / duration
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r[{bar:<30}] {t:7.2f}/{duration:.2f} s  rt x{rtf:5.2f}  eta {eta:6.1f} s")
+        sys.stderr.flush()
+        if t >= duration:
+            sys.stderr.write("\n")
+
+    return show
+
+
+def _cmd_run(args) -> int:
+    from .runner import run_scenario
+    from .scenario_io import load_scenario
+
+    name = args.scenario or DEFAULT_SCENARIO
+    s = load_scenario(name, _overrides(args))
+    out = Path(args.out) if args.out else Path("runs") / f"{s.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=_progress_printer(args.quiet))
+    if not args.quiet:
+        rtf = m.get("realtime_factor")
+        print(f"{s.name}: status {m['status']}, simulated {m['sim_time_s']:.3f} s in {m['wall_time_s']:.2f} s"
+              + (f" (x{rtf:.2f} real time)" if rtf else ""))
+        for robot, r in m.get("robots", {}).items():
+            if "position_rms_m" in r:
+                print(f"  {robot}: position RMS {1e3 * r['position_rms_m']:.3f} mm, "
+                      f"max {1e3 * r['position_max_m']:.3f} mm; orientation RMS {r['orientation_rms_deg']:.3f} deg")
+        for e in m.get("events", [])[:10]:
+            print(f"  event t={e['time']:.3f} s {e['kind']}: {e['detail']}")
+        if m["message"]:
+            print(f"  {m['message']}")
+        print(f"results: {out}")
+    return 0 if m["status"] == "ok" else 1
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="magdrake", description="Simulate magnetically navigated medical robots.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("list", help="list bundled scenarios").set_defaults(func=_cmd_list)
+
+    c = sub.add_parser("check", help="validate a scenario without running it")
+    c.add_argument("scenario", help="bundled scenario name or YAML path")
+    c.add_argument("--set", action="append", metavar="PATH=VALUE", help="override a field (repeatable)")
+    c.set_defaults(func=_cmd_check)
+
+    r = sub.add_parser("run", help="run a scenario headless and write a results folder")
+    r.add_argument("scenario", nargs="?", help=f"bundled scenario name or YAML path (default: {DEFAULT_SCENARIO})")
+    r.add_argument("--out", help="results folder (default: runs/<name>-<timestamp>)")
+    r.add_argument("--set", action="append", metavar="PATH=VALUE", help="override a field (repeatable)")
+    r.add_argument("--duration", type=float, help="override simulation.duration (s)")
+    r.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
+    r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    r.set_defaults(func=_cmd_run)
+    return p
+
+
+def main(argv=None) -> int:
+    from .builder import BuildError
+    from .scenario_io import ScenarioError
+
+    args = make_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, BuildError) as exc:
+        print(f"magdrake: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("magdrake: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

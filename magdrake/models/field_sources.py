@@ -1,0 +1,101 @@
+"""Field sources with a uniform evaluation interface, for superposition at robot magnets.
+
+Every source evaluates the field ``B`` (N, 3) in T and gradient ``G`` (N, 3, 3) in T/m,
+``G[k, i, j] = dB_i/dx_j``, at N world points, given its command vector ``u`` (coil currents in
+A; empty for a permanent magnet) and, for a source carried by a moving body, its world pose
+(rotation ``R_WS`` (3, 3) and position ``p_WS`` (3,)).
+
+Current-driven sources are linear in ``u`` (paper eq. 9): ``[b; g] = B_bar(p) u``; their
+:meth:`per_unit` gives the per-ampere field and gradient of each input, from which the
+actuation matrix is built.  Superposition over sources is a plain sum (linear magnetostatics
+in air).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .dipole import dipole_field, dipole_field_gradient
+
+__all__ = ["FieldSource", "DipoleSource", "LinearCurrentSource", "superpose"]
+
+
+class FieldSource:
+    """Base class.  Subclasses set ``name``, ``n_inputs`` and implement :meth:`evaluate`."""
+
+    name: str = "source"
+    n_inputs: int = 0
+    #: True when the source is carried by a plant body (its pose is an input).
+    moving: bool = False
+
+    def evaluate(self, points, u=None, R_WS=None, p_WS=None):
+        raise NotImplementedError
+
+
+@dataclass
+class DipoleSource(FieldSource):
+    """A permanent magnet modelled as a point dipole (eq. 4-5).
+
+    ``moment_S`` is the moment in the source frame S (A*m^2).  For a fixed magnet, S is the
+    world frame placed at ``position``; for a magnet carried by a body the caller passes the
+    body pose of the magnet frame at every evaluation.
+    """
+
+    name: str = "magnet"
+    moment_S: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    moving: bool = False
+    n_inputs: int = 0
+
+    def __post_init__(self):
+        self.moment_S = np.asarray(self.moment_S, dtype=float).reshape(3)
+        self.position = np.asarray(self.position, dtype=float).reshape(3)
+
+    def world_moment_and_position(self, R_WS=None, p_WS=None):
+        if R_WS is None:
+            return self.moment_S, self.position
+        return np.asarray(R_WS) @ self.moment_S, np.asarray(p_WS, dtype=float)
+
+    def evaluate(self, points, u=None, R_WS=None, p_WS=None):
+        m, p = self.world_moment_and_position(R_WS, p_WS)
+        return dipole_field(m, p, points), dipole_field_gradient(m, p, points)
+
+
+@dataclass
+class LinearCurrentSource(FieldSource):
+    """A set of stationary current-driven elements, linear in their currents (eq. 9).
+
+    ``per_unit(points) -> (Bu (N, n, 3), Gu (N, n, 3, 3))`` gives the field and gradient of each
+    input at 1 A.  ``limits`` are the largest allowed |u| per input (A).
+    """
+
+    name: str = "coils"
+    per_unit_fn: Callable = None
+    n_inputs: int = 0
+    limits: np.ndarray = None
+    input_names: Sequence[str] = ()
+
+    def __post_init__(self):
+        if self.limits is None:
+            self.limits = np.full(self.n_inputs, np.inf)
+        self.limits = np.asarray(self.limits, dtype=float).reshape(self.n_inputs)
+
+    def per_unit(self, points):
+        return self.per_unit_fn(np.atleast_2d(points))
+
+    def evaluate(self, points, u=None, R_WS=None, p_WS=None):
+        u = np.zeros(self.n_inputs) if u is None else np.asarray(u, dtype=float).reshape(self.n_inputs)
+        Bu, Gu = self.per_unit(points)
+        return np.einsum("knc,n->kc", Bu, u), np.einsum("knij,n->kij", Gu, u)
+
+
+def superpose(contributions):
+    """Sum a sequence of (B, G) pairs (all of the same point count)."""
+    B = None
+    G = None
+    for b, g in contributions:
+        B = b if B is None else B + b
+        G = g if G is None else G + g
+    return B, G

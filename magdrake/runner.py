@@ -1,0 +1,153 @@
+"""Run a scenario and write its results folder.
+
+Every run writes to ``out_dir``:
+  - ``scenario.yaml``: the fully resolved scenario (written before the simulation starts);
+  - ``timeseries.csv``: time and named signal columns (SI units in the names), flushed row by
+    row as the run goes;
+  - ``metrics.json``: ``status`` ("ok", "diverged" or "failed"), ``message``, ``sim_time_s``,
+    ``wall_time_s``, ``realtime_factor``, per robot the control errors of eqs. 1-3 where a
+    desired pose exists, and ``events`` (time, kind, detail).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import scenario as sc
+from .analysis.metrics import pose_error_stats
+from .scenario_io import scenario_to_yaml
+
+
+def _finite_monitor(sim, root_context, state: dict):
+    """A simulator monitor: stop cleanly on a non-finite plant state or a workspace exit."""
+    from pydrake.systems.framework import EventStatus
+
+    plant = sim.plant
+    radius = sim.scenario.simulation.workspace_radius
+
+    def monitor(context):
+        pc = plant.GetMyContextFromRoot(context)
+        x = plant.GetPositionsAndVelocities(pc)
+        if not np.all(np.isfinite(x)):
+            state["diverged"] = f"non-finite plant state at t = {context.get_time():.6g} s"
+            return EventStatus.ReachedTermination(sim.diagram, state["diverged"])
+        for name, h in sim.robots.items():
+            p = plant.EvalBodyPoseInWorld(pc, h.body).translation()
+            if np.linalg.norm(p) > radius:
+                sim.events.add(context.get_time(), "workspace",
+                               f"robot '{name}' left the workspace (|p| = {np.linalg.norm(p):.3g} m "
+                               f"> simulation.workspace_radius = {radius} m)", once_key=f"ws:{name}")
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def compute_metrics(sim, data: np.ndarray) -> dict:
+    """Per-robot control errors (eqs. 1-3) from the logged rows."""
+    cols = {c: i for i, c in enumerate(sim.logger.columns)}
+    out = {}
+    for name in sim.robots:
+        entry = {}
+        if sim.desired.get(name) is not None and len(data):
+            g = lambda keys: data[:, [cols[f"{name}.{k}"] for k in keys]]
+            stats = pose_error_stats(g(["x_m", "y_m", "z_m"]), g(["desired_x_m", "desired_y_m", "desired_z_m"]),
+                                     g(["heading_x", "heading_y", "heading_z"]),
+                                     g(["desired_heading_x", "desired_heading_y", "desired_heading_z"]))
+            entry.update({k: stats[k] for k in ("position_rms_m", "position_max_m",
+                                                 "orientation_rms_deg", "orientation_max_deg")})
+        if len(data):
+            entry["final_position_m"] = data[-1, [cols[f"{name}.{k}"] for k in ("x_m", "y_m", "z_m")]].tolist()
+        out[name] = entry
+    return out
+
+
+def _clean(obj):
+    """JSON-safe: NaN/inf become null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _clean(obj.item())
+    return obj
+
+
+def write_json(path: Path, obj) -> None:
+    tmp = Path(path).with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    tmp.replace(path)
+
+
+def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: bool = True,
+                 progress=None) -> dict:
+    """Simulate ``scenario``, writing the results folder; returns the metrics dict."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+
+    from .builder import build_simulation, set_initial_conditions
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario))
+    metrics: dict = {"scenario": scenario.name, "status": "failed", "message": "", "sim_time_s": 0.0,
+                     "wall_time_s": 0.0, "realtime_factor": None, "robots": {}, "events": []}
+    sim = None
+    wall0 = time.perf_counter()
+    try:
+        sim = build_simulation(scenario, out_dir, meshcat=meshcat)
+        simulator = Simulator(sim.diagram)
+        ApplySimulatorConfig(SimulatorConfig(target_realtime_rate=scenario.simulation.realtime_rate,
+                                             publish_every_time_step=False), simulator)
+        root = simulator.get_mutable_context()
+        set_initial_conditions(sim, root)
+        state: dict = {}
+        simulator.set_monitor(_finite_monitor(sim, root, state))
+        simulator.Initialize()
+        metrics["build_time_s"] = time.perf_counter() - wall0
+        sim_wall0 = time.perf_counter()
+        duration = scenario.simulation.duration
+        chunk = max(duration / 100.0, scenario.simulation.time_step)
+        t = 0.0
+        status, message = "ok", ""
+        while t < duration - 1e-12:
+            t = min(t + chunk, duration)
+            try:
+                simulator.AdvanceTo(t)
+            except RuntimeError as exc:  # solver failure: the run diverged
+                status, message = "diverged", f"solver failure at t = {root.get_time():.6g} s: {exc}"
+                break
+            if "diverged" in state:
+                status, message = "diverged", state["diverged"]
+                break
+            if progress is not None:
+                progress(root.get_time(), duration, time.perf_counter() - wall0)
+        if status == "ok":
+            sim.logger.write_row(root)  # final row at the end time
+        metrics["status"], metrics["message"] = status, message
+        metrics["sim_time_s"] = root.get_time()
+        sim_wall = time.perf_counter() - sim_wall0
+        metrics["simulate_wall_time_s"] = sim_wall
+        metrics["realtime_factor"] = metrics["sim_time_s"] / sim_wall if sim_wall > 0 else None
+    except Exception as exc:
+        metrics["status"] = "failed"
+        metrics["message"] = f"{type(exc).__name__}: {exc}"
+        if sim is None:
+            raise
+    finally:
+        wall = time.perf_counter() - wall0
+        metrics["wall_time_s"] = wall
+        if sim is not None:
+            sim.logger.close()
+            try:
+                metrics["robots"] = compute_metrics(sim, sim.logger.data())
+            except Exception as exc:  # never lose the run over a metrics problem
+                metrics["events"].append({"time": metrics["sim_time_s"], "kind": "metrics",
+                                          "detail": f"could not compute metrics: {exc}"})
+            metrics["events"] = [e.as_dict() for e in sim.events.events] + metrics["events"]
+        write_json(out_dir / "metrics.json", metrics)
+    return metrics

@@ -1,0 +1,208 @@
+"""Scenario files: a typed dataclass tree loaded with Drake's ``yaml_load_typed``.
+
+A scenario describes one simulation: ``simulation`` (duration, time step, rates, seed),
+``environment`` (anatomy, rigid or soft, material, friction), ``robots`` (a list of tagged
+variants), ``actuators`` (a list of tagged variants), ``sensors``, ``trajectory``,
+``controller``, ``estimator`` and ``outputs``.  Every number is SI unless the field name says
+otherwise (``*_deg`` fields are degrees, the only user-interface unit we accept).
+
+Fields carry ``metadata`` with ``unit``, ``min``/``max`` (inclusive) or ``gt`` (exclusive lower
+bound), and ``choices``; :func:`magdrake.scenario_io.load_scenario` checks them and reports
+errors by dotted path (``robots[0].mass``) and file.
+
+Later capabilities extend the tree by adding fields with defaults or new tagged variants to
+the ``Union`` lists, so existing scenario files keep loading.
+"""
+
+import dataclasses as dc
+from dataclasses import dataclass, field
+from typing import List, Optional, Union
+
+
+def _f(default, unit: str = "", doc: str = "", **checks):
+    """A dataclass field with a default value and validation metadata."""
+    meta = dict(unit=unit, doc=doc, **checks)
+    if isinstance(default, list):
+        value = list(default)
+        return field(default_factory=lambda: list(value), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# ---------------------------------------------------------------------------------------------
+# Common pieces
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class Pose:
+    """A rigid pose: position in metres and roll-pitch-yaw (extrinsic XYZ) in degrees."""
+
+    position: List[float] = _f([0.0, 0.0, 0.0], "m", "position of the frame origin", length=3)
+    rpy_deg: List[float] = _f([0.0, 0.0, 0.0], "deg", "roll, pitch, yaw (extrinsic X-Y-Z)", length=3)
+
+
+@dataclass
+class SimulationConfig:
+    duration: float = _f(5.0, "s", "simulated time", gt=0.0, max=1e5)
+    time_step: float = _f(1e-3, "s", "MultibodyPlant discrete time step", gt=0.0, max=0.1)
+    control_rate: float = _f(50.0, "Hz", "controller and allocation update rate", gt=0.0, max=1e5)
+    log_rate: float = _f(100.0, "Hz", "rate of rows written to timeseries.csv", gt=0.0, max=1e5)
+    random_seed: int = _f(0, "", "seed for every random generator of the run", min=0)
+    gravity: List[float] = _f([0.0, 0.0, -9.81], "m/s^2", "gravity vector in world", length=3)
+    realtime_rate: float = _f(0.0, "", "pace to wall clock (1 = real time, 0 = as fast as possible)", min=0.0)
+    workspace_radius: float = _f(2.0, "m", "a robot farther than this from the world origin is reported as leaving the workspace", gt=0.0)
+
+
+@dataclass
+class EnvironmentConfig:
+    anatomy: str = _f("none", "", "'none', 'floor', a bundled anatomy name or a mesh file path")
+    model: str = _f("rigid", "", "contact model of the anatomy", choices=["rigid", "soft"])
+    pose: Pose = field(default_factory=Pose)
+    scale: float = _f(1.0, "", "multiplies mesh coordinates (after unit conversion)", gt=0.0)
+    unit: str = _f("m", "", "length unit of the mesh file", choices=["m", "cm", "mm"])
+    youngs_modulus: float = _f(1e5, "Pa", "tissue Young's modulus (soft model)", gt=0.0)
+    poisson_ratio: float = _f(0.3, "", "tissue Poisson ratio (soft model)", gt=-1.0, lt=0.5)
+    friction: float = _f(0.1, "", "Coulomb friction coefficient robot-tissue", min=0.0, max=5.0)
+    contact_stiffness: float = _f(2e3, "N/m", "point-contact stiffness for gram-scale bodies", gt=0.0)
+    hunt_crossley_dissipation: float = _f(5.0, "s/m", "contact dissipation", min=0.0)
+    contact_distance: float = _f(1e-3, "m", "collision detection margin (as in the paper)", min=0.0)
+    fixed: bool = _f(True, "", "welded to the world (True) or a free rigid body (False)")
+    mass: float = _f(1.0, "kg", "mass when not fixed", gt=0.0)
+    fluid_density: float = _f(0.0, "kg/m^3", "density of a fluid filling the workspace (0: none)", min=0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Robots
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class CapsuleRobot:
+    """A rigid capsule with an embedded permanent magnet (body x axis = capsule axis)."""
+
+    name: str = _f("capsule", "", "unique robot name, used in signal and metric names")
+    mass: float = _f(5.16e-3, "kg", "total mass", gt=0.0)
+    inertia_diag: List[float] = _f([0.08e-6, 0.2e-6, 0.2e-6], "kg*m^2",
+                                   "principal moments of inertia about the centre of mass (body x, y, z)",
+                                   length=3, gt=0.0)
+    diameter: float = _f(0.013, "m", "capsule diameter", gt=0.0)
+    length: float = _f(0.025, "m", "overall capsule length (including the hemispherical caps)", gt=0.0)
+    magnet_moment: float = _f(0.253, "A*m^2", "magnitude of the embedded magnet's dipole moment", min=0.0)
+    magnet_axis: List[float] = _f([1.0, 0.0, 0.0], "", "moment direction in the capsule frame", length=3)
+    initial_pose: Pose = field(default_factory=Pose)
+    buoyancy: float = _f(0.0, "N", "upward buoyancy force (or computed from environment.fluid_density if negative)")
+    drag_linear: float = _f(0.0, "N*s/m", "linear viscous drag coefficient: F = -c1 v", min=0.0)
+    drag_quadratic: float = _f(0.0, "N*s^2/m^2", "quadratic drag coefficient: F = -c2 |v| v", min=0.0)
+    angular_drag: float = _f(0.0, "N*m*s", "rotational viscous drag: T = -c w", min=0.0)
+
+
+RobotConfig = Union[CapsuleRobot]
+
+
+# ---------------------------------------------------------------------------------------------
+# Magnetic actuators
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class CoilConfig:
+    """One electromagnet: a coil of ``turns`` loops of ``radius``, optionally a stack of ``length``."""
+
+    name: str = _f("coil", "", "coil name")
+    center: List[float] = _f([0.0, 0.0, 0.0], "m", "coil centre in world", length=3)
+    axis: List[float] = _f([0.0, 0.0, 1.0], "", "coil axis (right-hand rule with positive current)", length=3)
+    radius: float = _f(0.05, "m", "mean winding radius", gt=0.0)
+    turns: int = _f(100, "", "number of turns", min=1)
+    length: float = _f(0.0, "m", "axial winding length (0: a single flat loop)", min=0.0)
+    core: str = _f("air", "", "core type", choices=["air", "ferrous"])
+    core_gain: float = _f(1.0, "", "field multiplication of the core (1 for air)", min=1.0)
+    saturation_current: float = _f(0.0, "A", "current scale of core saturation (0: linear)", min=0.0)
+    current_limit: float = _f(35.0, "A", "largest allowed |current|", gt=0.0)
+    model: str = _f("loop", "", "field model", choices=["loop", "dipole"])
+
+
+@dataclass
+class ElectromagnetArray:
+    name: str = _f("coils", "", "actuator name")
+    coils: List[CoilConfig] = field(default_factory=list)
+    currents: List[float] = _f([], "A", "open-loop currents when no controller drives this actuator")
+
+
+@dataclass
+class HelmholtzMaxwellCoils:
+    """Three orthogonal Helmholtz pairs and three Maxwell pairs (x, y, z) about ``center``.
+
+    With ``helmholtz_constants`` / ``maxwell_constants`` given (non-empty), each pair is the ideal
+    uniform field / ideal linear gradient with those per-ampere constants; otherwise the pairs are
+    exact circular loops of the given radii and turns.
+    """
+
+    name: str = _f("hm_coils", "", "actuator name")
+    center: List[float] = _f([0.0, 0.0, 0.0], "m", "common centre of the pairs", length=3)
+    helmholtz_radii: List[float] = _f([0.375, 0.265, 0.170], "m", "x, y, z Helmholtz pair radii", length=3, gt=0.0)
+    maxwell_radii: List[float] = _f([0.560, 0.385, 0.280], "m", "x, y, z Maxwell pair radii", length=3, gt=0.0)
+    helmholtz_turns: List[int] = _f([100, 100, 100], "", "turns per coil", length=3, min=1)
+    maxwell_turns: List[int] = _f([100, 100, 100], "", "turns per coil", length=3, min=1)
+    helmholtz_constants: List[float] = _f([], "T/A", "per-ampere centre field of each pair (overrides geometry)")
+    maxwell_constants: List[float] = _f([], "T/m/A", "per-ampere centre gradient of each pair (overrides geometry)")
+    current_limit: float = _f(20.0, "A", "largest allowed |current| per pair", gt=0.0)
+    currents: List[float] = _f([], "A", "open-loop currents [hx, hy, hz, mx, my, mz]")
+
+
+@dataclass
+class FixedPermanentMagnet:
+    """A permanent magnet fixed in the world (a point dipole)."""
+
+    name: str = _f("magnet", "", "actuator name")
+    position: List[float] = _f([0.0, 0.0, 0.1], "m", "magnet centre", length=3)
+    moment: List[float] = _f([0.0, 0.0, 1.0], "A*m^2", "dipole moment vector in world", length=3)
+
+
+ActuatorConfig = Union[HelmholtzMaxwellCoils, ElectromagnetArray, FixedPermanentMagnet]
+
+
+# ---------------------------------------------------------------------------------------------
+# Trajectory, control, estimation, outputs
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class TrajectoryConfig:
+    kind: str = _f("hold", "", "desired-pose generator", choices=["none", "hold", "waypoints", "square", "raster"])
+    robot: str = _f("", "", "robot that follows it ('' = the first robot)")
+    waypoints: list[list[float]] = _f([], "m", "waypoint positions")
+    headings: list[list[float]] = _f([], "", "desired heading (unit vector) per waypoint, or one for all")
+    speed: float = _f(0.005, "m/s", "constant path speed", gt=0.0)
+    start_time: float = _f(0.0, "s", "time the motion starts", min=0.0)
+
+
+@dataclass
+class ControllerConfig:
+    kind: str = _f("none", "", "controller", choices=["none"])
+
+
+@dataclass
+class EstimatorConfig:
+    kind: str = _f("none", "", "pose estimator", choices=["none"])
+
+
+@dataclass
+class OutputsConfig:
+    meshcat: bool = _f(False, "", "serve a live Meshcat view")
+    replay: bool = _f(False, "", "save replay.html (needs visualisation)")
+    plots: bool = _f(False, "", "write PNG plots into plots/")
+
+
+@dataclass
+class Scenario:
+    name: str = _f("unnamed", "", "scenario name")
+    description: str = _f("", "", "one line shown by 'magdrake list'")
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    robots: List[RobotConfig] = field(default_factory=list)
+    actuators: List[ActuatorConfig] = field(default_factory=list)
+    sensors: List[str] = field(default_factory=list)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    outputs: OutputsConfig = field(default_factory=OutputsConfig)
+
+
+def field_metadata(cls, name: str) -> dict:
+    """The validation metadata of dataclass field ``name`` of ``cls``."""
+    for f in dc.fields(cls):
+        if f.name == name:
+            return dict(f.metadata)
+    raise KeyError(name)

@@ -1,0 +1,95 @@
+"""Small systems that turn plant outputs into logged signals and fluid forces.
+
+``CapsuleStateSignals``
+  Inputs: ``body_poses``, ``body_velocities`` (plant outputs).
+  Output ``signals``: per robot [x, y, z (m), heading x, y, z (unit magnet direction, world),
+  vx, vy, vz (m/s), and when a desired pose exists: desired x, y, z (m), desired heading]; the
+  column names are in ``columns``.
+
+``FluidForces``: buoyancy and drag on capsules in a liquid,
+  F = b e_up - c1 v - c2 |v| v,  T = -c_w w,
+  with b = ``buoyancy`` (N) or, when ``buoyancy`` < 0, rho_fluid g V_capsule (Archimedes).
+  Inputs ``body_poses``, ``body_velocities``; output ``spatial_forces``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce, SpatialVelocity
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.framework import LeafSystem
+
+
+class CapsuleStateSignals(LeafSystem):
+    def __init__(self, robots, desired: dict):
+        super().__init__()
+        self._robots = list(robots)
+        self._desired = desired
+        cols = []
+        for h in self._robots:
+            n = h.name
+            cols += [f"{n}.x_m", f"{n}.y_m", f"{n}.z_m", f"{n}.heading_x", f"{n}.heading_y", f"{n}.heading_z",
+                     f"{n}.vx_mps", f"{n}.vy_mps", f"{n}.vz_mps"]
+            if desired.get(n) is not None:
+                cols += [f"{n}.desired_x_m", f"{n}.desired_y_m", f"{n}.desired_z_m",
+                         f"{n}.desired_heading_x", f"{n}.desired_heading_y", f"{n}.desired_heading_z"]
+        self.columns = cols
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractInputPort("body_velocities", AbstractValue.Make([SpatialVelocity()]))
+        self.DeclareVectorOutputPort("signals", len(cols), self._calc)
+        self._desired_port = None
+
+    def set_desired_port(self, port):
+        self._desired_port = port
+
+    def _calc(self, context, output):
+        poses = self.get_input_port(0).Eval(context)
+        vels = self.get_input_port(1).Eval(context)
+        out = []
+        for h in self._robots:
+            X = poses[int(h.body.index())]
+            m = X.rotation().matrix() @ h.moment_B
+            nm = np.linalg.norm(m)
+            out += list(X.translation()) + list(m / nm if nm > 0 else m)
+            out += list(vels[int(h.body.index())].translational())
+            d = self._desired.get(h.name)
+            if d is not None:
+                out += list(d[0]) + list(d[1])
+        output.SetFromVector(np.asarray(out, float))
+
+
+class FluidForces(LeafSystem):
+    def __init__(self, capsules, gravity, fluid_density: float = 0.0):
+        super().__init__()
+        self._caps = list(capsules)
+        g = np.asarray(gravity, float)
+        gn = np.linalg.norm(g)
+        self._up = -g / gn if gn > 0 else np.array([0.0, 0.0, 1.0])
+        self._b = []
+        for h in self._caps:
+            c = h.config
+            r = 0.5 * c.diameter
+            volume = np.pi * r**2 * max(c.length - c.diameter, 0.0) + 4.0 / 3.0 * np.pi * r**3
+            self._b.append(c.buoyancy if c.buoyancy >= 0 else fluid_density * gn * volume)
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractInputPort("body_velocities", AbstractValue.Make([SpatialVelocity()]))
+        self.DeclareAbstractOutputPort(
+            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]), self._calc)
+
+    def _calc(self, context, output):
+        vels = self.get_input_port(1).Eval(context)
+        forces = []
+        for h, b in zip(self._caps, self._b):
+            c = h.config
+            V = vels[int(h.body.index())]
+            v = V.translational()
+            w = V.rotational()
+            f = b * self._up - c.drag_linear * v - c.drag_quadratic * np.linalg.norm(v) * v
+            tau = -c.angular_drag * w
+            F = ExternallyAppliedSpatialForce()
+            F.body_index = h.body.index()
+            F.p_BoBq_B = np.zeros(3)
+            F.F_Bq_W = SpatialForce(tau, f)
+            forces.append(F)
+        output.set_value(forces)

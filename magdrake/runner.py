@@ -117,7 +117,8 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
         while t < duration - 1e-12:
             t = min(t + chunk, duration)
             try:
-                simulator.AdvanceTo(t)
+                with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected below
+                    simulator.AdvanceTo(t)
             except RuntimeError as exc:  # solver failure: the run diverged
                 status, message = "diverged", f"solver failure at t = {root.get_time():.6g} s: {exc}"
                 break

@@ -47,6 +47,17 @@ def _construct_tagged(loader, tag_suffix, node):
 
 
 _Loader.add_multi_constructor("!", _construct_tagged)
+# YAML 1.1 (PyYAML) reads 1e-3 as a string; scenario authors mean a number (as YAML 1.2 does).
+import re as _re  # noqa: E402
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    _re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", _re.X),
+    list("-+0123456789."))
 
 
 class _Dumper(yaml.SafeDumper):
@@ -402,6 +413,8 @@ def _to_tree(obj, tp):
         return _to_tree(obj, args[0])
     if origin in (list, typing.List):
         (item_tp,) = typing.get_args(tp)
+        if dc.is_dataclass(item_tp):  # a single-variant union collapses; keep its tag visible
+            return [Tagged(type(v).__name__, _to_tree(v, item_tp)) for v in obj]
         return [_to_tree(v, item_tp) for v in obj]
     if dc.is_dataclass(tp):
         hints = _hints(tp)

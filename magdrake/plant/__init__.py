@@ -1,0 +1,1 @@
+"""MultibodyPlant builders: capsules, arms, continuum robots, anatomies."""

@@ -164,18 +164,15 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
 
     # Desired poses (trajectory).  "hold": the first waypoint (or the initial position) and the
     # first heading (or the initial magnet direction).
-    desired: dict = {}
-    t = s.trajectory
-    target = t.robot or (s.robots[0].name if s.robots else "")
-    for name, h in robots.items():
-        desired[name] = None
-        if name != target or t.kind == "none":
-            continue
+    desired: dict = {name: None for name in robots}
+    for i, t in enumerate(s.trajectories):
+        name = t.robot or s.robots[0].name
+        h = robots[name]
         if t.kind != "hold":
-            raise BuildError(f"trajectory.kind: '{t.kind}' is not available yet (supported: 'none', 'hold')")
+            raise BuildError(f"trajectories[{i}].kind: '{t.kind}' is not available yet (supported: 'hold')")
         X0 = pose_to_transform(h.config.initial_pose)
         p_des = np.asarray(t.waypoints[0], float) if t.waypoints else X0.translation()
-        d_des = (_unit(t.headings[0], "trajectory.headings[0]") if t.headings
+        d_des = (_unit(t.headings[0], f"trajectories[{i}].headings[0]") if t.headings
                  else X0.rotation().matrix() @ _unit(h.moment_B, f"robots.{name}.magnet_axis"))
         desired[name] = (p_des, d_des)
 

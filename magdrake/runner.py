@@ -119,8 +119,16 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             try:
                 with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected below
                     simulator.AdvanceTo(t)
-            except RuntimeError as exc:  # solver failure: the run diverged
-                status, message = "diverged", f"solver failure at t = {root.get_time():.6g} s: {exc}"
+            except Exception as exc:
+                # A solver failure, or a model evaluated on a state that has blown up, is a
+                # divergence; any other exception is a failure of the run.
+                pc = sim.plant.GetMyContextFromRoot(root)
+                blown = not np.all(np.isfinite(sim.plant.GetPositionsAndVelocities(pc)))
+                if blown or isinstance(exc, RuntimeError):
+                    status = "diverged"
+                    message = f"{'non-finite state' if blown else 'solver failure'} at t = {root.get_time():.6g} s: {exc}"
+                else:
+                    status, message = "failed", f"{type(exc).__name__} at t = {root.get_time():.6g} s: {exc}"
                 break
             if "diverged" in state:
                 status, message = "diverged", state["diverged"]

@@ -152,7 +152,23 @@ class FixedPermanentMagnet:
     moment: List[float] = _f([0.0, 0.0, 1.0], "A*m^2", "dipole moment vector in world", length=3)
 
 
-ActuatorConfig = Union[HelmholtzMaxwellCoils, ElectromagnetArray, FixedPermanentMagnet]
+@dataclass
+class RobotArmMagnet:
+    """A UR5 arm (urdf/ur5.urdf) holding an actuating permanent magnet on its tool flange."""
+
+    name: str = _f("arm", "", "actuator name (also the arm's model instance name)")
+    base_pose: Pose = field(default_factory=Pose)
+    initial_joints_deg: List[float] = _f([0.0, -90.0, 90.0, -90.0, -90.0, 0.0], "deg",
+                                         "initial joint angles (before the initial allocation)", length=6)
+    magnet_moment: float = _f(20.0, "A*m^2", "dipole moment magnitude of the actuating magnet", gt=0.0)
+    magnet_offset: float = _f(0.08089, "m", "magnet centre distance beyond the flange along tool_axis", min=0.0)
+    tool_axis: List[float] = _f([1.0, 0.0, 0.0], "", "direction of the offset in the tool0 frame", length=3)
+    moment_axis: List[float] = _f([], "", "moment direction in the tool0 frame (default: tool_axis)")
+    magnet_diameter: float = _f(0.05, "m", "magnet cylinder diameter (visual and mass)", gt=0.0)
+    magnet_length: float = _f(0.05, "m", "magnet cylinder length (visual and mass)", gt=0.0)
+
+
+ActuatorConfig = Union[HelmholtzMaxwellCoils, ElectromagnetArray, FixedPermanentMagnet, RobotArmMagnet]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -160,17 +176,42 @@ ActuatorConfig = Union[HelmholtzMaxwellCoils, ElectromagnetArray, FixedPermanent
 # ---------------------------------------------------------------------------------------------
 @dataclass
 class TrajectoryConfig:
-    kind: str = _f("hold", "", "desired-pose generator", choices=["none", "hold", "waypoints", "square", "raster"])
+    """Desired pose of one robot over time (paper section II.B.1)."""
+
     robot: str = _f("", "", "robot that follows it ('' = the first robot)")
-    waypoints: list[list[float]] = _f([], "m", "waypoint positions")
-    headings: list[list[float]] = _f([], "", "desired heading (unit vector) per waypoint, or one for all")
+    kind: str = _f("hold", "", "desired-pose generator",
+                   choices=["hold", "waypoints", "square", "square_wave", "raster"])
+    waypoints: list[list[float]] = _f([], "m", "waypoint positions (waypoints kind; hold: the first)")
+    headings: list[list[float]] = _f([], "", "desired heading per waypoint, or one for all")
+    heading_mode: str = _f("interpolate", "", "how headings vary along the path",
+                           choices=["interpolate", "segment", "path_tangent"])
+    degree: int = _f(1, "", "B-spline degree through the waypoints (1 keeps corners)", min=1, max=5)
+    center: List[float] = _f([0.0, 0.0, 0.0], "m", "centre of a square or raster preset", length=3)
+    side: float = _f(0.02, "m", "square side / raster width", gt=0.0)
+    height: float = _f(0.02, "m", "raster height", gt=0.0)
+    lines: int = _f(4, "", "raster line count", min=2)
+    periods: int = _f(2, "", "square-wave periods", min=1)
     speed: float = _f(0.005, "m/s", "constant path speed", gt=0.0)
     start_time: float = _f(0.0, "s", "time the motion starts", min=0.0)
 
 
 @dataclass
 class ControllerConfig:
-    kind: str = _f("none", "", "controller", choices=["none"])
+    """Motion control and actuator allocation (paper section III.C)."""
+
+    kind: str = _f("none", "", "controller", choices=["none", "capsule_pid", "rolling"])
+    kp: List[float] = _f([0.4, 0.4, 0.4], "N/m", "position PID proportional gain per axis", length=3, min=0.0)
+    ki: List[float] = _f([0.0, 0.0, 0.0], "N/(m*s)", "position PID integral gain per axis", length=3, min=0.0)
+    kd: List[float] = _f([0.05, 0.05, 0.05], "N*s/m", "position PID derivative gain per axis", length=3, min=0.0)
+    max_force: float = _f(0.5, "N", "clamp of the desired force norm", gt=0.0)
+    gravity_feedforward: bool = _f(True, "", "add weight minus buoyancy to the desired force")
+    orientation: str = _f("open_loop", "", "heading control", choices=["open_loop", "pid"])
+    field_magnitude: float = _f(0.005, "T", "field magnitude requested from electromagnets (open-loop heading)", gt=0.0)
+    damping: float = _f(0.05, "", "maximum damping of the damped least-squares arm allocation", min=0.0)
+    max_joint_speed: float = _f(1.0, "rad/s", "joint increment limit of the allocation per second", gt=0.0)
+    manipulability_threshold: float = _f(1e-3, "m^3", "arm manipulability below which a singularity event is raised", min=0.0)
+    allocation_iterations: int = _f(1, "", "allocation iterations per control step", min=1, max=50)
+    rolling_frequency: float = _f(1.0, "Hz", "rotating-field frequency (rolling kind)", gt=0.0)
 
 
 @dataclass
@@ -194,7 +235,7 @@ class Scenario:
     robots: List[RobotConfig] = field(default_factory=list)
     actuators: List[ActuatorConfig] = field(default_factory=list)
     sensors: List[str] = field(default_factory=list)
-    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    trajectories: List[TrajectoryConfig] = field(default_factory=list)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     outputs: OutputsConfig = field(default_factory=OutputsConfig)

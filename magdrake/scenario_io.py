@@ -301,8 +301,31 @@ def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
             if a.currents and len(a.currents) != 6:
                 errors.append(f"actuators[{i}].currents: expected 6 values [hx, hy, hz, mx, my, mz], got {len(a.currents)}")
     robot_names = [r.name for r in s.robots]
-    if s.trajectory.robot and s.trajectory.robot not in robot_names:
-        errors.append(f"trajectory.robot: '{s.trajectory.robot}' is not a robot name; robots are {robot_names}")
+    followed = []
+    for i, t in enumerate(s.trajectories):
+        name = t.robot or (robot_names[0] if robot_names else "")
+        if name not in robot_names:
+            errors.append(f"trajectories[{i}].robot: '{t.robot}' is not a robot name; robots are {robot_names}")
+        elif name in followed:
+            errors.append(f"trajectories[{i}].robot: robot '{name}' already has a trajectory")
+        followed.append(name)
+        if t.kind == "waypoints" and len(t.waypoints) < 2:
+            errors.append(f"trajectories[{i}].waypoints: kind 'waypoints' needs at least 2 waypoints, got {len(t.waypoints)}")
+        for j, w in enumerate(t.waypoints):
+            if len(w) != 3:
+                errors.append(f"trajectories[{i}].waypoints[{j}]: expected 3 values (x, y, z in m), got {len(w)}")
+        for j, h in enumerate(t.headings):
+            if len(h) != 3 or math.sqrt(sum(x * x for x in h)) < 1e-12:
+                errors.append(f"trajectories[{i}].headings[{j}]: expected a non-zero 3-vector, got {h}")
+        if len(t.headings) not in (0, 1) and len(t.headings) != len(t.waypoints):
+            errors.append(f"trajectories[{i}].headings: give one heading or one per waypoint "
+                          f"({len(t.waypoints)}), got {len(t.headings)}")
+    for i, a in enumerate(s.actuators):
+        if isinstance(a, sc.RobotArmMagnet):
+            for fname in ("tool_axis", "moment_axis"):
+                v = getattr(a, fname)
+                if v and (len(v) != 3 or math.sqrt(sum(x * x for x in v)) < 1e-12):
+                    errors.append(f"actuators[{i}].{fname}: expected a non-zero 3-vector, got {v}")
 
 
 # ---------------------------------------------------------------------------------------------

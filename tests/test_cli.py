@@ -21,7 +21,7 @@ SCENARIO = textwrap.dedent("""
     - !CapsuleRobot {name: cap, initial_pose: {rpy_deg: [0, 0, 20]}}
     actuators:
     - !FixedPermanentMagnet {name: pm, position: [0.2, 0, 0], moment: [5, 0, 0]}
-    trajectory: {kind: hold, headings: [[1, 0, 0]]}
+    trajectories: [{kind: hold, headings: [[1, 0, 0]]}]
 """)
 
 
@@ -75,7 +75,7 @@ def test_run_writes_results(scenario_file, tmp_path):
 
 def test_diverging_run_stops_cleanly_and_keeps_data(scenario_file, tmp_path):
     out = tmp_path / "div"
-    r = magdrake("run", str(scenario_file), "--out", str(out), "--set", "actuators[0].moment=[1e300, 0, 0]")
+    r = magdrake("run", str(scenario_file), "--out", str(out), "--set", "actuators[0].moment=[1e30, 0, 0]")
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
     m = json.loads((out / "metrics.json").read_text())

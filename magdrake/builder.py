@@ -1,9 +1,15 @@
-"""Build the Drake diagram of a scenario: plant, field sources, wrench, commands, logging.
+"""Build the Drake diagram of a scenario: plant, field sources, wrench, control, logging.
 
 ``build_simulation(scenario, out_dir)`` returns a :class:`Simulation` holding the diagram and
-named handles (plant, robots, the ``MagneticWrench`` system, the logger and the run's event
-list), in the style of Drake's examples: a builder function takes a scenario and returns the
-diagram plus handles.
+named handles (plant, robots, arms, the ``MagneticWrench`` system, controller and allocation
+systems, the logger and the run's event list), in the style of Drake's examples: a builder
+function takes a scenario and returns the diagram plus handles.
+
+Signal flow (capsule_pid with arm-held magnets)::
+
+    TrajectorySource -> CapsulePositionController -> PermanentMagnetAllocation -> arm PD (plant)
+    plant body poses -> RobotPoses (pose port) --^            plant body poses -> MagneticWrench
+    MagneticWrench.spatial_forces -> plant applied_spatial_force
 """
 from __future__ import annotations
 
@@ -12,11 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydrake.geometry import HalfSpace
+from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
-    CoulombFriction,
     ExternallyAppliedSpatialForceMultiplexer,
     MultibodyPlantConfig,
 )
@@ -28,7 +33,9 @@ from .models.field_sources import DipoleSource
 from .plant.capsule import CapsuleHandle, add_capsule, contact_properties, pose_to_transform
 from .systems.csv_logger import CsvLogger
 from .systems.magnetic_wrench import MagneticWrench, RobotMagnet, SourceBinding
+from .systems.robot_pose import RobotPoses
 from .systems.signals import CapsuleStateSignals, FluidForces
+from .systems.trajectory_source import ConstantPose, TrajectorySource
 
 
 class BuildError(ValueError):
@@ -59,6 +66,9 @@ class EventLog:
             self._seen.add(once_key)
         self.events.append(Event(float(time), kind, detail))
 
+    def count(self, kind: str) -> int:
+        return sum(1 for e in self.events if e.kind == kind)
+
 
 @dataclass
 class Simulation:
@@ -70,7 +80,9 @@ class Simulation:
     wrench: MagneticWrench
     logger: CsvLogger
     events: EventLog
-    desired: dict = field(default_factory=dict)   # robot name -> (p_des, heading_des) or None
+    trajectories: dict = field(default_factory=dict)  # robot name -> trajectory model
+    arms: dict = field(default_factory=dict)          # actuator name -> UR5Handle
+    arm_q0: dict = field(default_factory=dict)        # actuator name -> initial joints (rad)
     handles: dict = field(default_factory=dict)
 
 
@@ -86,118 +98,328 @@ def _add_environment(plant, env: sc.EnvironmentConfig):
     if env.anatomy == "none":
         return
     if env.anatomy == "floor":
-        X = pose_to_transform(env.pose)
+        # A 1 m x 1 m x 0.1 m slab whose top face is the z = 0 plane of environment.pose.
+        X = pose_to_transform(env.pose) @ RigidTransform([0.0, 0.0, -0.05])
         props = contact_properties(env.contact_stiffness, env.hunt_crossley_dissipation, env.friction)
-        plant.RegisterCollisionGeometry(plant.world_body(), X, HalfSpace(), "floor", props)
-        plant.RegisterVisualGeometry(plant.world_body(), X, HalfSpace(), "floor_visual",
-                                     np.array([0.8, 0.6, 0.6, 0.3]))
+        slab = Box(1.0, 1.0, 0.1)
+        plant.RegisterCollisionGeometry(plant.world_body(), X, slab, "floor", props)
+        plant.RegisterVisualGeometry(plant.world_body(), X, slab, "floor_visual", np.array([0.8, 0.6, 0.6, 0.3]))
         return
     raise BuildError(f"environment.anatomy: '{env.anatomy}' is not available yet "
                      "(supported: 'none', 'floor')")
 
 
-def _make_source(i: int, a) -> tuple[list[SourceBinding], np.ndarray | None]:
-    """Field source(s) of actuator config ``a`` and its open-loop command (or None)."""
-    if isinstance(a, sc.FixedPermanentMagnet):
-        return [SourceBinding(DipoleSource(name=a.name, moment_S=np.asarray(a.moment, float),
-                                           position=np.asarray(a.position, float)))], None
-    from .models.actuators import make_current_source  # coil models (electromagnets, pairs)
+def _trajectory_model(i: int, t: sc.TrajectoryConfig, h: CapsuleHandle):
+    from .models import trajectory as tr
 
-    src = make_current_source(a, f"actuators[{i}]")
-    u = np.asarray(a.currents, float) if a.currents else np.zeros(src.n_inputs)
-    return [SourceBinding(src)], u
+    X0 = pose_to_transform(h.config.initial_pose)
+    heading0 = X0.rotation().matrix() @ _unit(h.moment_B, f"robots.{h.name}.magnet_axis")
+    path = f"trajectories[{i}]"
+    try:
+        if t.kind == "hold":
+            p = np.asarray(t.waypoints[0], float) if t.waypoints else X0.translation()
+            d = _unit(t.headings[0], f"{path}.headings[0]") if t.headings else heading0
+            return ConstantPose(p, d)
+        headings = None
+        mode = t.heading_mode
+        if t.headings:
+            headings = np.asarray(t.headings[0] if len(t.headings) == 1 else t.headings, float)
+        elif mode == "interpolate":
+            headings = heading0
+        if t.kind == "waypoints":
+            if mode == "path_tangent":
+                headings = None
+            return tr.PathTrajectory(np.asarray(t.waypoints, float), headings, t.speed, t.start_time,
+                                     t.degree, mode)
+        if t.kind == "square":
+            spec = tr.square(np.asarray(t.center, float), t.side, heading_mode="segment",
+                             heading=None if mode == "segment" else headings)
+        elif t.kind == "square_wave":
+            spec = tr.square_wave(np.asarray(t.center, float), t.side, t.periods, heading_mode="segment",
+                                  heading=None if mode == "segment" else headings)
+        elif t.kind == "raster":
+            spec = tr.raster(np.asarray(t.center, float), t.side, t.height, t.lines, heading_mode="segment",
+                             heading=None if mode == "segment" else headings)
+        else:
+            raise BuildError(f"{path}.kind: unknown trajectory kind '{t.kind}'")
+        return spec.trajectory(t.speed, t.start_time, t.degree)
+    except ValueError as exc:
+        if isinstance(exc, BuildError):
+            raise
+        raise BuildError(f"{path}: {exc}") from None
+
+
+def _connect_forces(builder, plant, ports):
+    if len(ports) == 1:
+        builder.Connect(ports[0], plant.get_applied_spatial_force_input_port())
+        return
+    mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(len(ports)))
+    for k, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(k))
+    builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
 
 def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simulation:
+    from .actuators import make_current_source
+
     s = scenario
     events = EventLog()
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=s.simulation.time_step, discrete_contact_approximation="sap"),
         builder)
-    plant.mutable_gravity_field().set_gravity_vector(np.asarray(s.simulation.gravity, float))
+    gravity = np.asarray(s.simulation.gravity, float)
+    plant.mutable_gravity_field().set_gravity_vector(gravity)
     _add_environment(plant, s.environment)
 
     robots: dict[str, CapsuleHandle] = {}
     for r in s.robots:
-        if isinstance(r, sc.CapsuleRobot):
-            robots[r.name] = add_capsule(plant, r, friction=s.environment.friction,
-                                         stiffness=s.environment.contact_stiffness,
-                                         dissipation=s.environment.hunt_crossley_dissipation)
+        robots[r.name] = add_capsule(plant, r, friction=s.environment.friction,
+                                     stiffness=s.environment.contact_stiffness,
+                                     dissipation=s.environment.hunt_crossley_dissipation)
+    arms = {}
+    for i, a in enumerate(s.actuators):
+        if isinstance(a, sc.RobotArmMagnet):
+            from .plant.arm import MagnetMount, add_ur5
+            try:
+                mount = MagnetMount(offset=a.magnet_offset, tool_axis=tuple(a.tool_axis),
+                                    moment_axis=tuple(a.moment_axis) if a.moment_axis else None,
+                                    diameter=a.magnet_diameter, length=a.magnet_length, name=f"{a.name}_magnet")
+                arms[a.name] = add_ur5(plant, name=a.name, X_WBase=pose_to_transform(a.base_pose), magnet=mount)
+            except ValueError as exc:
+                raise BuildError(f"actuators[{i}]: {exc}") from None
     plant.Finalize()
 
+    # Field sources.
     bindings: list[SourceBinding] = []
-    commands: dict[str, np.ndarray] = {}
+    current_sources = {}
+    open_loop = {}
     for i, a in enumerate(s.actuators):
-        b, u = _make_source(i, a)
-        bindings += b
-        if u is not None:
-            commands[b[0].source.name] = u
+        if isinstance(a, sc.FixedPermanentMagnet):
+            bindings.append(SourceBinding(DipoleSource(name=a.name, moment_S=np.asarray(a.moment, float),
+                                                       position=np.asarray(a.position, float))))
+        elif isinstance(a, sc.RobotArmMagnet):
+            body = arms[a.name].magnet_body
+            bindings.append(SourceBinding(DipoleSource(name=a.name, moment_S=np.array([0.0, 0.0, a.magnet_moment]),
+                                                       moving=True), body_index=body.index()))
+        else:
+            try:
+                src = make_current_source(a, f"actuators[{i}]")
+            except ValueError as exc:
+                raise BuildError(str(exc)) from None
+            bindings.append(SourceBinding(src))
+            current_sources[a.name] = src
+            open_loop[a.name] = np.asarray(a.currents, float) if a.currents else np.zeros(src.n_inputs)
+
     magnets = [RobotMagnet(name, h.body.index(), h.moment_B) for name, h in robots.items()]
     wrench = builder.AddSystem(MagneticWrench(magnets, bindings))
     wrench.set_name("magnetic_wrench")
     builder.Connect(plant.get_body_poses_output_port(), wrench.get_input_port(0))
-    command_ports = {}
-    for name, u in commands.items():
-        src = builder.AddSystem(ConstantVectorSource(u))
-        src.set_name(f"{name}_open_loop_command")
-        command_ports[name] = src.get_output_port()
-        builder.Connect(command_ports[name], wrench.get_command_input_port(name))
 
-    force_inputs = [wrench.GetOutputPort("spatial_forces")]
+    force_ports = [wrench.GetOutputPort("spatial_forces")]
+    caps = list(robots.values())
     fluid = None
-    capsules = [h for h in robots.values()]
     if any(h.config.drag_linear or h.config.drag_quadratic or h.config.angular_drag or h.config.buoyancy
-           for h in capsules):
-        fluid = builder.AddSystem(FluidForces(capsules, gravity=np.asarray(s.simulation.gravity, float),
-                                              fluid_density=s.environment.fluid_density))
+           for h in caps):
+        fluid = builder.AddSystem(FluidForces(caps, gravity=gravity, fluid_density=s.environment.fluid_density))
         builder.Connect(plant.get_body_poses_output_port(), fluid.GetInputPort("body_poses"))
         builder.Connect(plant.get_body_spatial_velocities_output_port(), fluid.GetInputPort("body_velocities"))
-        force_inputs.append(fluid.GetOutputPort("spatial_forces"))
-    if len(force_inputs) == 1:
-        builder.Connect(force_inputs[0], plant.get_applied_spatial_force_input_port())
-    else:
-        mux = builder.AddSystem(ExternallyAppliedSpatialForceMultiplexer(len(force_inputs)))
-        for k, port in enumerate(force_inputs):
-            builder.Connect(port, mux.get_input_port(k))
-        builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
+        force_ports.append(fluid.GetOutputPort("spatial_forces"))
+    _connect_forces(builder, plant, force_ports)
 
-    # Desired poses (trajectory).  "hold": the first waypoint (or the initial position) and the
-    # first heading (or the initial magnet direction).
-    desired: dict = {name: None for name in robots}
+    # Pose port (true pose for now) and trajectories.
+    pose_sys = builder.AddSystem(RobotPoses(caps))
+    pose_sys.set_name("robot_poses")
+    builder.Connect(plant.get_body_poses_output_port(), pose_sys.get_input_port(0))
+    trajectories, desired_ports = {}, {}
     for i, t in enumerate(s.trajectories):
         name = t.robot or s.robots[0].name
-        h = robots[name]
-        if t.kind != "hold":
-            raise BuildError(f"trajectories[{i}].kind: '{t.kind}' is not available yet (supported: 'hold')")
+        model = _trajectory_model(i, t, robots[name])
+        src = builder.AddSystem(TrajectorySource(model))
+        src.set_name(f"trajectory_{name}")
+        trajectories[name] = model
+        desired_ports[name] = src.get_output_port()
+
+    # Control and allocation.
+    command_ports = {}
+    arm_q0 = {name: np.radians(next(a for a in s.actuators if a.name == name).initial_joints_deg) for name in arms}
+    arm_cmd_ports = {}
+    handles: dict = {"fluid": fluid, "poses": pose_sys}
+    c = s.controller
+    period = 1.0 / s.simulation.control_rate
+    if c.kind == "capsule_pid":
+        controlled = [n for n in robots if n in desired_ports]
+        if not controlled:
+            raise BuildError("controller.kind: 'capsule_pid' needs a trajectory for at least one robot")
+        from .systems.capsule_controller import CapsulePositionController
+        from .systems.robot_pose import RobotPoses as _RP
+
+        ctrl_caps = [robots[n] for n in controlled]
+        buoy = []
+        for h in ctrl_caps:
+            b = h.config.buoyancy
+            if b < 0:
+                r = 0.5 * h.config.diameter
+                vol = np.pi * r**2 * max(h.config.length - h.config.diameter, 0) + 4 / 3 * np.pi * r**3
+                b = s.environment.fluid_density * np.linalg.norm(gravity) * vol
+            buoy.append(b)
+        ctrl = builder.AddSystem(CapsulePositionController(
+            controlled, [h.config.mass for h in ctrl_caps], buoy, gravity, kp=np.asarray(c.kp), ki=np.asarray(c.ki),
+            kd=np.asarray(c.kd), period=period, max_force=c.max_force, feedforward=c.gravity_feedforward,
+            orientation=c.orientation))
+        ctrl.set_name("capsule_controller")
+        ctrl_poses = builder.AddSystem(_RP(ctrl_caps))
+        ctrl_poses.set_name("controlled_robot_poses")
+        builder.Connect(plant.get_body_poses_output_port(), ctrl_poses.get_input_port(0))
+        builder.Connect(ctrl_poses.get_output_port(), ctrl.GetInputPort("poses"))
+        for n in controlled:
+            builder.Connect(desired_ports[n], ctrl.GetInputPort(f"desired_{n}"))
+        handles["controller"] = ctrl
+        first_rows = "bhat" if c.orientation == "open_loop" else "torque"
+        if arms:
+            from .models.allocation import PermanentMagnetAllocator
+            from .models.ur5_kinematics import UR5_POSITION_LOWER, UR5_POSITION_UPPER
+            from .systems.magnet_allocation import ArmMagnetKinematics, PermanentMagnetAllocation
+
+            arm_list = list(arms.values())
+            moments = [next(a for a in s.actuators if a.name == n).magnet_moment for n in arms]
+            kin = ArmMagnetKinematics(plant, arm_list, moments)
+            K = len(arm_list)
+            allocator = PermanentMagnetAllocator(
+                mode=f"{first_rows}_force", joint_lower=np.tile(UR5_POSITION_LOWER, K),
+                joint_upper=np.tile(UR5_POSITION_UPPER, K), max_joint_speed=c.max_joint_speed,
+                damping_max=c.damping, manipulability_threshold=c.manipulability_threshold,
+                force_ref=max(c.max_force * 0.1, 1e-6),
+                arm_joints=[list(range(6 * k, 6 * k + 6)) for k in range(K)])
+            # Initial allocation: the arms start where the initial targets are met (bounded solve).
+            q_init = np.concatenate([arm_q0[n] for n in arms])
+            p0 = np.array([pose_to_transform(h.config.initial_pose).translation() for h in ctrl_caps])
+            m0 = np.array([pose_to_transform(h.config.initial_pose).rotation().matrix() @ h.moment_B for h in ctrl_caps])
+            t0 = []
+            for n, h, b in zip(controlled, ctrl_caps, buoy):
+                _, _, hd = trajectories[n].evaluate(0.0)
+                up = -gravity / np.linalg.norm(gravity) if np.linalg.norm(gravity) > 0 else np.array([0, 0, 1.0])
+                ff = (h.config.mass * np.linalg.norm(gravity) - b) * up if c.gravity_feedforward else np.zeros(3)
+                t0.append(np.concatenate([hd if first_rows == "bhat" else np.zeros(3), ff]))
+            sol = allocator.solve(q_init, kin, p0, m0, np.array(t0), dt=1.0, max_iterations=200)
+            if not sol.converged:
+                events.add(0.0, "allocation", "initial arm allocation did not meet the initial targets: "
+                           + "; ".join(sol.events[-3:]))
+            q_init = sol.q_new
+            for k, n in enumerate(arms):
+                arm_q0[n] = q_init[6 * k:6 * k + 6]
+            alloc = builder.AddSystem(PermanentMagnetAllocation(
+                kin, allocator, [np.linalg.norm(h.moment_B) for h in ctrl_caps], q_init, period=period,
+                offset=s.simulation.time_step, events=events))
+            alloc.set_name("magnet_allocation")
+            builder.Connect(ctrl.GetOutputPort("targets"), alloc.GetInputPort("targets"))
+            builder.Connect(ctrl_poses.get_output_port(), alloc.GetInputPort("poses"))
+            for n in arms:
+                arm_cmd_ports[n] = alloc.GetOutputPort(f"{n}_desired_state")
+            handles["allocation"] = alloc
+        elif current_sources:
+            if len(controlled) != 1 or len(current_sources) != 1:
+                raise BuildError("controller: current allocation supports one controlled robot and one coil "
+                                 f"actuator, got robots {controlled} and actuators {list(current_sources)}")
+            from .models.allocation import ElectromagnetAllocator
+            from .systems.current_allocation import ElectromagnetAllocation
+
+            (aname, src), = current_sources.items()
+            mode = "field_force" if first_rows == "bhat" else "torque_force"
+            allocator = ElectromagnetAllocator(src.limits, mode=mode, field_ref=c.field_magnitude,
+                                               force_ref=max(c.max_force * 0.1, 1e-6))
+            alloc = builder.AddSystem(ElectromagnetAllocation(
+                src, allocator, np.linalg.norm(ctrl_caps[0].moment_B), period=period, offset=s.simulation.time_step,
+                field_magnitude=c.field_magnitude if first_rows == "bhat" else None, events=events, name=aname))
+            alloc.set_name("current_allocation")
+            builder.Connect(ctrl.GetOutputPort("targets"), alloc.GetInputPort("targets"))
+            builder.Connect(ctrl_poses.get_output_port(), alloc.GetInputPort("poses"))
+            command_ports[aname] = alloc.GetOutputPort("currents")
+            handles["allocation"] = alloc
+        else:
+            raise BuildError("controller.kind: 'capsule_pid' needs an arm-held magnet or a coil actuator")
+    elif c.kind == "rolling":
+        hm = [a for a in s.actuators if isinstance(a, (sc.HelmholtzMaxwellCoils, sc.ElectromagnetArray))]
+        if len(hm) != 1 or len(s.robots) != 1 or s.robots[0].name not in desired_ports:
+            raise BuildError("controller.kind: 'rolling' needs exactly one coil actuator, one robot and its trajectory")
+        from .systems.rolling_field import RollingFieldController
+
+        h = caps[0]
         X0 = pose_to_transform(h.config.initial_pose)
-        p_des = np.asarray(t.waypoints[0], float) if t.waypoints else X0.translation()
-        d_des = (_unit(t.headings[0], f"trajectories[{i}].headings[0]") if t.headings
-                 else X0.rotation().matrix() @ _unit(h.moment_B, f"robots.{name}.magnet_axis"))
-        desired[name] = (p_des, d_des)
+        up = -gravity / np.linalg.norm(gravity) if np.linalg.norm(gravity) > 0 else np.array([0, 0, 1.0])
+        roll = builder.AddSystem(RollingFieldController(
+            current_sources[hm[0].name], field_magnitude=c.field_magnitude, capsule_radius=0.5 * h.config.diameter,
+            period=period, surface_normal=up, initial_axis=X0.rotation().matrix()[:, 0], events=events,
+            name=hm[0].name))
+        roll.set_name("rolling_controller")
+        builder.Connect(desired_ports[h.name], roll.GetInputPort("desired"))
+        builder.Connect(pose_sys.get_output_port(), roll.GetInputPort("poses"))
+        command_ports[hm[0].name] = roll.GetOutputPort("currents")
+        handles["controller"] = roll
+
+    for name, u in open_loop.items():
+        if name not in command_ports:
+            src = builder.AddSystem(ConstantVectorSource(u))
+            src.set_name(f"{name}_open_loop_command")
+            command_ports[name] = src.get_output_port()
+        builder.Connect(command_ports[name], wrench.get_command_input_port(name))
+
+    # Arms: PD desired state (allocation or held) and gravity feed-forward.
+    if arms:
+        from .systems.gravity_compensation import ArmGravityCompensation
+
+        grav = builder.AddSystem(ArmGravityCompensation(plant, list(arms.values())))
+        grav.set_name("arm_gravity_compensation")
+        for n, a in arms.items():
+            builder.Connect(a.state_output_port(), grav.GetInputPort(f"{n}_state"))
+            builder.Connect(grav.GetOutputPort(f"{n}_feedforward"), a.actuation_input_port())
+            if n not in arm_cmd_ports:
+                hold = builder.AddSystem(ConstantVectorSource(np.concatenate([arm_q0[n], np.zeros(6)])))
+                hold.set_name(f"{n}_hold")
+                arm_cmd_ports[n] = hold.get_output_port()
+            builder.Connect(arm_cmd_ports[n], a.desired_state_input_port())
 
     # Signals and logging.
-    signals = builder.AddSystem(CapsuleStateSignals(list(robots.values()), desired))
+    signals = builder.AddSystem(CapsuleStateSignals(caps, with_desired=list(desired_ports)))
     builder.Connect(plant.get_body_poses_output_port(), signals.GetInputPort("body_poses"))
     builder.Connect(plant.get_body_spatial_velocities_output_port(), signals.GetInputPort("body_velocities"))
+    for n, port in desired_ports.items():
+        builder.Connect(port, signals.GetInputPort(f"desired_{n}"))
     groups = [("robot_state", signals.columns)]
     mnames = [m.name for m in magnets]
     groups.append(("magnet_field", [f"{n}.field_{c}_T" for n in mnames for c in "xyz"]))
     groups.append(("magnet_force", [f"{n}.force_{c}_N" for n in mnames for c in "xyz"]))
     groups.append(("magnet_torque", [f"{n}.torque_{c}_Nm" for n in mnames for c in "xyz"]))
-    cmd_groups = []
-    for name, u in commands.items():
-        src = next(b.source for b in bindings if b.source.name == name)
-        names = list(getattr(src, "input_names", ())) or [f"u{j}" for j in range(src.n_inputs)]
-        cmd_groups.append((name, [f"{name}.{n}_A" for n in names]))
-    logger = builder.AddSystem(CsvLogger(Path(out_dir) / "timeseries.csv", groups + cmd_groups,
-                                         s.simulation.log_rate))
+    extra = []
+    for name, port in command_ports.items():
+        src = current_sources[name]
+        extra.append((f"cmd_{name}", [f"{name}.{n}_A" for n in src.input_names], port))
+    for n, a in arms.items():
+        extra.append((f"arm_{n}", [f"{n}.q{j + 1}_rad" for j in range(6)] + [f"{n}.magnet_{c}_m" for c in "xyz"], None))
+    if "allocation" in handles and arms:
+        K, R = len(arms), len([n for n in robots if n in desired_ports])
+        cols = [f"{n}.manipulability" for n in arms]
+        ctrl_names = handles["controller"].names
+        cols += [f"{n}.heading_error_deg" for n in ctrl_names] + [f"{n}.force_error_N" for n in ctrl_names]
+        cols += [f"{n}.field_magnitude_T" for n in ctrl_names]
+        extra.append(("allocation", cols, handles["allocation"].GetOutputPort("diagnostics")))
+    logger = builder.AddSystem(CsvLogger(Path(out_dir) / "timeseries.csv",
+                                         groups + [(g, cols) for g, cols, _ in extra], s.simulation.log_rate))
     logger.set_name("csv_logger")
     builder.Connect(signals.GetOutputPort("signals"), logger.GetInputPort("robot_state"))
     for g in ("magnet_field", "magnet_force", "magnet_torque"):
         builder.Connect(wrench.GetOutputPort(g), logger.GetInputPort(g))
-    for name, _ in cmd_groups:
-        builder.Connect(command_ports[name], logger.GetInputPort(name))
+    if arms:
+        from .systems.signals import ArmSignals
+
+        arm_sig = builder.AddSystem(ArmSignals(plant, list(arms.values())))
+        builder.Connect(plant.get_body_poses_output_port(), arm_sig.GetInputPort("body_poses"))
+        for n, a in arms.items():
+            builder.Connect(a.state_output_port(), arm_sig.GetInputPort(f"{n}_state"))
+    for g, cols, port in extra:
+        if port is None:
+            port = arm_sig.GetOutputPort(g.replace("arm_", "", 1))
+        builder.Connect(port, logger.GetInputPort(g))
 
     if meshcat is not None:
         from pydrake.visualization import AddDefaultVisualization
@@ -205,11 +427,14 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
 
     diagram = builder.Build()
     diagram.set_name(s.name)
-    return Simulation(s, diagram, plant, scene_graph, robots, wrench, logger, events, desired,
-                      handles={"signals": signals, "fluid": fluid})
+    handles["signals"] = signals
+    return Simulation(s, diagram, plant, scene_graph, robots, wrench, logger, events, trajectories, arms, arm_q0,
+                      handles)
 
 
 def set_initial_conditions(sim: Simulation, root_context) -> None:
     plant_context = sim.plant.GetMyMutableContextFromRoot(root_context)
     for h in sim.robots.values():
         sim.plant.SetFreeBodyPose(plant_context, h.body, pose_to_transform(h.config.initial_pose))
+    for n, a in sim.arms.items():
+        a.set_positions(plant_context, sim.arm_q0[n])

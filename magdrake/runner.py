@@ -47,18 +47,37 @@ def _finite_monitor(sim, root_context, state: dict):
 
 
 def compute_metrics(sim, data: np.ndarray) -> dict:
-    """Per-robot control errors (eqs. 1-3) from the logged rows."""
+    """Per-robot control errors (eqs. 1-3) from the logged rows.
+
+    Orientation error: the angle between the magnet moment direction and the desired heading;
+    for a rolling capsule (controller.kind 'rolling') the angle between the capsule's long axis
+    and the commanded rotation axis n x heading* (as lines, sign-free).
+    """
     cols = {c: i for i, c in enumerate(sim.logger.columns)}
+    rolling = sim.scenario.controller.kind == "rolling"
+    g = np.asarray(sim.scenario.simulation.gravity, float)
+    up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
     out = {}
     for name in sim.robots:
         entry = {}
-        if sim.desired.get(name) is not None and len(data):
-            g = lambda keys: data[:, [cols[f"{name}.{k}"] for k in keys]]
-            stats = pose_error_stats(g(["x_m", "y_m", "z_m"]), g(["desired_x_m", "desired_y_m", "desired_z_m"]),
-                                     g(["heading_x", "heading_y", "heading_z"]),
-                                     g(["desired_heading_x", "desired_heading_y", "desired_heading_z"]))
+        get = lambda keys: data[:, [cols[f"{name}.{k}"] for k in keys]]
+        if name in sim.trajectories and len(data):
+            p = get(["x_m", "y_m", "z_m"])
+            p_des = get(["desired_x_m", "desired_y_m", "desired_z_m"])
+            h_des = get(["desired_heading_x", "desired_heading_y", "desired_heading_z"])
+            if rolling:
+                axis = get(["axis_x", "axis_y", "axis_z"])
+                ref = np.cross(up, h_des)
+                sign = np.sign(np.einsum("ij,ij->i", axis, ref))
+                sign[sign == 0] = 1.0
+                stats = pose_error_stats(p, p_des, axis * sign[:, None], ref)
+            else:
+                stats = pose_error_stats(p, p_des, get(["heading_x", "heading_y", "heading_z"]), h_des)
             entry.update({k: stats[k] for k in ("position_rms_m", "position_max_m",
                                                  "orientation_rms_deg", "orientation_max_deg")})
+            end = getattr(sim.trajectories[name], "end_time", 0.0)
+            entry["trajectory_end_time_s"] = float(end)
+            entry["trajectory_completed"] = bool(data[-1, 0] >= end)
         if len(data):
             entry["final_position_m"] = data[-1, [cols[f"{name}.{k}"] for k in ("x_m", "y_m", "z_m")]].tolist()
         out[name] = entry

@@ -30,6 +30,12 @@ _CHUNK = 4096
 
 _K3 = 3.0 * MU0_4PI
 _ONES = np.ones(3)
+# bound once: attribute lookups are a measurable share of a call on 8 points
+_dot = np.dot
+_min_reduce = np.minimum.reduce
+_add_reduce = np.add.reduce
+_isfinite = math.isfinite
+_asarray = np.asarray
 
 
 def _as_points(points):
@@ -115,11 +121,9 @@ def _prepare_small(m, p0, x):
     sum over it, plus the minimum of |r|^2, validates all inputs.
     """
     r = x - p0
-    d2 = np.dot(r * r, _ONES)
-    q = np.dot(r, m)
-    if d2.shape[0] and not (
-        np.minimum.reduce(d2) >= _MIN_DISTANCE2 and math.isfinite(np.add.reduce(q))
-    ):
+    d2 = _dot(r * r, _ONES)
+    q = _dot(r, m)
+    if d2.shape[0] and not (_min_reduce(d2) >= _MIN_DISTANCE2 and _isfinite(_add_reduce(q))):
         _diagnose(m, p0, x)
     return r, d2, q
 
@@ -225,9 +229,9 @@ def dipole_field(moment, source_position, points):
     Returns an (N, 3) array in tesla. Raises ValueError for a point within 1e-12 m of the source
     and for NaN or inf in any input.
     """
-    m = np.asarray(moment, dtype=float)
-    p0 = np.asarray(source_position, dtype=float)
-    x = np.asarray(points, dtype=float)
+    m = _asarray(moment, dtype=float)
+    p0 = _asarray(source_position, dtype=float)
+    x = _asarray(points, dtype=float)
     if m.shape != (3,) or p0.shape != (3,) or x.ndim != 2 or x.shape[1] != 3:
         m, p0, x = _check_shapes(moment, source_position, points)
     if x.shape[0] >= _CHUNK:
@@ -246,9 +250,9 @@ def dipole_field_gradient(moment, source_position, points):
     The result is symmetric and traceless away from the source (curl B = 0, div B = 0).
     Returns an (N, 3, 3) array in T/m.
     """
-    m = np.asarray(moment, dtype=float)
-    p0 = np.asarray(source_position, dtype=float)
-    x = np.asarray(points, dtype=float)
+    m = _asarray(moment, dtype=float)
+    p0 = _asarray(source_position, dtype=float)
+    x = _asarray(points, dtype=float)
     if m.shape != (3,) or p0.shape != (3,) or x.ndim != 2 or x.shape[1] != 3:
         m, p0, x = _check_shapes(moment, source_position, points)
     if x.shape[0] >= _CHUNK:
@@ -263,9 +267,9 @@ def dipole_field_and_gradient(moment, source_position, points):
 
     Same results as ``dipole_field`` and ``dipole_field_gradient``; validates the inputs once.
     """
-    m = np.asarray(moment, dtype=float)
-    p0 = np.asarray(source_position, dtype=float)
-    x = np.asarray(points, dtype=float)
+    m = _asarray(moment, dtype=float)
+    p0 = _asarray(source_position, dtype=float)
+    x = _asarray(points, dtype=float)
     if m.shape != (3,) or p0.shape != (3,) or x.ndim != 2 or x.shape[1] != 3:
         m, p0, x = _check_shapes(moment, source_position, points)
     if x.shape[0] >= _CHUNK:

@@ -64,6 +64,7 @@ class MagneticWrench(LeafSystem):
         self._magnets = list(magnets)
         self._sources = list(sources)
         M = len(self._magnets)
+        self._memo = None
         self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._command_ports = {}
         for sb in self._sources:
@@ -100,8 +101,25 @@ class MagneticWrench(LeafSystem):
         return p, m
 
     def compute(self, context) -> dict:
-        """Field, gradient, force and torque at every robot magnet (all world frame)."""
+        """Field, gradient, force and torque at every robot magnet (all world frame).
+
+        The result is a pure function of the input values; it is memoised on them so that the
+        plant's force input and the logging outputs share one evaluation per step.
+        """
         poses = self._body_poses.Eval(context)
+        commands = {sb.source.name: self._command_ports[sb.source.name].Eval(context)
+                    for sb in self._sources if sb.source.n_inputs > 0}
+        bodies = [int(m.body_index) for m in self._magnets] + [
+            int(sb.body_index) for sb in self._sources if sb.body_index is not None]
+        key = b"".join([poses[i].GetAsMatrix34().tobytes() for i in bodies]
+                       + [np.asarray(u, float).tobytes() for u in commands.values()])
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
+        result = self._compute(poses, commands)
+        self._memo = (key, result)
+        return result
+
+    def _compute(self, poses, commands) -> dict:
         p, m = self._magnet_states(poses)
         M = len(self._magnets)
         B = np.zeros((M, 3))
@@ -111,7 +129,7 @@ class MagneticWrench(LeafSystem):
         for sb in self._sources:
             u = None
             if sb.source.n_inputs > 0:
-                u = self._command_ports[sb.source.name].Eval(context)
+                u = commands[sb.source.name]
             R_WS = p_WS = None
             if sb.body_index is not None:
                 X_WS = poses[int(sb.body_index)] @ sb.X_BS

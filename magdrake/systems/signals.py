@@ -2,9 +2,10 @@
 
 ``CapsuleStateSignals``
   Inputs: ``body_poses``, ``body_velocities`` (plant outputs).
+  Inputs ``desired_<name>`` (9: p*, v*, heading*) for robots that follow a trajectory.
   Output ``signals``: per robot [x, y, z (m), heading x, y, z (unit magnet direction, world),
-  vx, vy, vz (m/s), and when a desired pose exists: desired x, y, z (m), desired heading]; the
-  column names are in ``columns``.
+  axis x, y, z (body x axis: the capsule's long axis), vx, vy, vz (m/s), and with a trajectory:
+  desired x, y, z (m), desired heading]; the column names are in ``columns``.
 
 ``FluidForces``: buoyancy and drag on capsules in a liquid,
   F = b e_up - c1 v - c2 |v| v,  T = -c_w w,
@@ -22,26 +23,24 @@ from pydrake.systems.framework import LeafSystem
 
 
 class CapsuleStateSignals(LeafSystem):
-    def __init__(self, robots, desired: dict):
+    def __init__(self, robots, with_desired=()):
         super().__init__()
         self._robots = list(robots)
-        self._desired = desired
+        self._with = set(with_desired)
         cols = []
         for h in self._robots:
             n = h.name
             cols += [f"{n}.x_m", f"{n}.y_m", f"{n}.z_m", f"{n}.heading_x", f"{n}.heading_y", f"{n}.heading_z",
-                     f"{n}.vx_mps", f"{n}.vy_mps", f"{n}.vz_mps"]
-            if desired.get(n) is not None:
+                     f"{n}.axis_x", f"{n}.axis_y", f"{n}.axis_z", f"{n}.vx_mps", f"{n}.vy_mps", f"{n}.vz_mps"]
+            if n in self._with:
                 cols += [f"{n}.desired_x_m", f"{n}.desired_y_m", f"{n}.desired_z_m",
                          f"{n}.desired_heading_x", f"{n}.desired_heading_y", f"{n}.desired_heading_z"]
         self.columns = cols
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("body_velocities", AbstractValue.Make([SpatialVelocity()]))
+        self._desired = {h.name: self.DeclareVectorInputPort(f"desired_{h.name}", 9)
+                         for h in self._robots if h.name in self._with}
         self.DeclareVectorOutputPort("signals", len(cols), self._calc)
-        self._desired_port = None
-
-    def set_desired_port(self, port):
-        self._desired_port = port
 
     def _calc(self, context, output):
         poses = self.get_input_port(0).Eval(context)
@@ -49,13 +48,14 @@ class CapsuleStateSignals(LeafSystem):
         out = []
         for h in self._robots:
             X = poses[int(h.body.index())]
-            m = X.rotation().matrix() @ h.moment_B
+            R = X.rotation().matrix()
+            m = R @ h.moment_B
             nm = np.linalg.norm(m)
-            out += list(X.translation()) + list(m / nm if nm > 0 else m)
+            out += list(X.translation()) + list(m / nm if nm > 0 else m) + list(R[:, 0])
             out += list(vels[int(h.body.index())].translational())
-            d = self._desired.get(h.name)
-            if d is not None:
-                out += list(d[0]) + list(d[1])
+            if h.name in self._desired:
+                d = self._desired[h.name].Eval(context)
+                out += list(d[:3]) + list(d[6:9])
         output.SetFromVector(np.asarray(out, float))
 
 
@@ -93,3 +93,22 @@ class FluidForces(LeafSystem):
             F.F_Bq_W = SpatialForce(tau, f)
             forces.append(F)
         output.set_value(forces)
+
+
+class ArmSignals(LeafSystem):
+    """Logged arm signals: per arm ``<arm>`` output (9) = joint angles q (6, rad) and the
+    actuating magnet's centre (3, m, world).  Inputs ``body_poses`` and ``<arm>_state`` (12)."""
+
+    def __init__(self, plant, arms):
+        super().__init__()
+        self._arms = list(arms)
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._states = [self.DeclareVectorInputPort(f"{a.name}_state", 12) for a in self._arms]
+        for k, a in enumerate(self._arms):
+            self.DeclareVectorOutputPort(a.name, 9, lambda c, o, k=k: o.SetFromVector(self._calc(c, k)))
+
+    def _calc(self, context, k):
+        poses = self.get_input_port(0).Eval(context)
+        a = self._arms[k]
+        q = self._states[k].Eval(context)[:6]
+        return np.concatenate([q, poses[int(a.magnet_body.index())].translation()])

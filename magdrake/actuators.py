@@ -1,0 +1,81 @@
+"""Scenario actuator configs -> field-source models (glue between scenario.py and models/)."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import scenario as sc
+from .models.coil_pairs import HelmholtzMaxwellSystem, HelmholtzPair, MaxwellPair
+from .models.electromagnet import Electromagnet
+from .models.field_sources import LinearCurrentSource
+
+
+class CoilSetSource(LinearCurrentSource):
+    """Stationary coils (electromagnets or coil pairs), one input current each.
+
+    B(p) = sum_j c_j(i_j) b_j(p), with b_j the small-signal per-ampere field of element j and
+    c_j its current law (i for air cores; I_eff(i)/core_gain for a saturating ferrous core, see
+    ``Electromagnet.effective_current``).  Gradients likewise.  ``coils`` keeps the models.
+    """
+
+    def __init__(self, name, coils, limits, input_names):
+        self.coils = list(coils)
+
+        def per_unit(points):
+            cols = [c.field_and_gradient_per_ampere(points) for c in self.coils]
+            return np.stack([b for b, _ in cols], axis=1), np.stack([g for _, g in cols], axis=1)
+
+        super().__init__(name=name, per_unit_fn=per_unit, n_inputs=len(self.coils), limits=limits,
+                         input_names=tuple(input_names))
+
+    def current_law(self, u):
+        u = np.asarray(u, dtype=float).reshape(self.n_inputs)
+        out = u.copy()
+        for j, c in enumerate(self.coils):
+            if isinstance(c, Electromagnet) and c.saturation_current is not None:
+                out[j] = c.effective_current(u[j]) / c.core_gain
+        return out
+
+    def evaluate(self, points, u=None, R_WS=None, p_WS=None):
+        u = np.zeros(self.n_inputs) if u is None else self.current_law(u)
+        return super().evaluate(points, u)
+
+    def actuation_matrix(self, point) -> np.ndarray:
+        """Per-ampere small-signal [b; g] (8, n) at ``point`` (paper eq. 9)."""
+        from .models.electromagnet import actuation_matrix
+        return actuation_matrix(self.coils, np.asarray(point, float))
+
+
+def make_current_source(a, path: str) -> CoilSetSource:
+    """The field source of an ``ElectromagnetArray`` or ``HelmholtzMaxwellCoils`` config."""
+    if isinstance(a, sc.HelmholtzMaxwellCoils):
+        c = np.asarray(a.center, float)
+        axes = np.eye(3)
+        if a.helmholtz_constants:
+            h = [HelmholtzPair.from_field_constant(c, axes[i], a.helmholtz_constants[i],
+                                                   a.helmholtz_radii[i]) for i in range(3)]
+        else:
+            h = [HelmholtzPair(c, axes[i], radius=a.helmholtz_radii[i], turns=a.helmholtz_turns[i]) for i in range(3)]
+        if a.maxwell_constants:
+            m = [MaxwellPair.from_gradient_constant(c, axes[i], a.maxwell_constants[i], a.maxwell_radii[i])
+                 for i in range(3)]
+        else:
+            m = [MaxwellPair(c, axes[i], radius=a.maxwell_radii[i], turns=a.maxwell_turns[i]) for i in range(3)]
+        system = HelmholtzMaxwellSystem(tuple(h), tuple(m))
+        return CoilSetSource(a.name, system.coils, np.full(6, a.current_limit),
+                             ["hx", "hy", "hz", "mx", "my", "mz"])
+    if isinstance(a, sc.ElectromagnetArray):
+        if not a.coils:
+            raise ValueError(f"{path}.coils: an electromagnet array needs at least one coil")
+        coils = []
+        for j, k in enumerate(a.coils):
+            try:
+                coils.append(Electromagnet(
+                    center=np.asarray(k.center, float), axis=np.asarray(k.axis, float), radius=k.radius,
+                    turns=k.turns, length=k.length, core=k.core,
+                    core_gain=k.core_gain if k.core == "ferrous" else 1.0,
+                    saturation_current=k.saturation_current or None, model=k.model))
+            except ValueError as exc:
+                raise ValueError(f"{path}.coils[{j}]: {exc}") from None
+        names = [k.name if k.name != "coil" else f"coil{j}" for j, k in enumerate(a.coils)]
+        return CoilSetSource(a.name, coils, [k.current_limit for k in a.coils], names)
+    raise TypeError(f"{path}: {type(a).__name__} is not a current-driven actuator")

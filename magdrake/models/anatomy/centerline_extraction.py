@@ -1,0 +1,1160 @@
+"""Centerline extraction for tubular anatomy meshes (vessels, airways, GI tract).
+
+Method (voxel medial axis; compare Lee, Kashyap & Chu 1994 for the 3-D thinning and VMTK's
+Voronoi-based centerlines for the goal):
+
+1. **Lumen.** The lumen is the open region bounded by the lumen-facing surface. Three cases:
+
+   * ``"capped"``: an open surface (boundary loops = vessel ends). Each loop is closed with a fan
+     of triangles around its centroid; the lumen is the inside of the capped surface.
+   * ``"inside"``: a closed surface that *is* the lumen boundary (e.g. a capped vessel).
+   * ``"cavity"``: a closed thick wall (inner and outer surface joined by a rim at each open
+     end, e.g. the shared ``arc.stl``). The wall solid W is voxelised (inside test by ray parity
+     plus every voxel the surface touches, so thin walls stay leak-tight). The free space
+     F = not W is one connected region: the lumen joins the exterior through the openings, so a
+     flood fill cannot separate them. What separates them is *enclosure*: from a lumen voxel
+     almost every straight ray hits the wall (only rays leaving along the vessel axis escape),
+     while from an exterior voxel a large fraction of directions reaches the grid border. For
+     each free voxel the number of the 26 lattice directions that escape is counted (exact
+     directional sweeps, O(26 N)); the lumen core is the largest 6-connected component of
+     {F, escapes <= 4}; it is then grown within {F, escapes <= 9} (at most a hemisphere of
+     directions, which holds inside a tube up to its end plane but not outside it), which
+     restores the vessel ends. Deep exterior pockets (the concave side of the arch, the crotch
+     between branches) are enclosed too, but they are separated from the lumen by the wall and
+     are discarded as smaller components.
+
+   ``lumen="auto"`` picks ``capped`` for an open surface, ``inside`` for a closed surface of
+   genus 0 with one component, and ``cavity`` otherwise (genus >= 1 or nested shells).
+
+2. **Resolution.** The voxel size is 1/8 of the smallest lumen diameter, estimated from the
+   opening diameters (open surfaces) or from the shape-diameter function (Shapira, Shamir &
+   Cohen-Or 2008: the distance a ray cast from a face centroid along the lumen-facing normal
+   travels to the opposite wall; 10th percentile), limited by a voxel budget (``max_voxels``).
+
+3. **Skeleton and graph.** The lumen voxels are thinned with 3-D ``skimage.morphology.skeletonize``
+   (Lee et al. 1994; topology preserving). Skeleton voxels with 26-neighbour count 1 are ends,
+   >= 3 junctions (adjacent junction voxels form one node); chains of count-2 voxels are branches.
+   Terminal branches shorter than ``spur_factor`` x the lumen radius at their junction are pruned
+   (iteratively), the largest connected part is kept, and each branch is smoothed with a
+   Gaussian of width ``smoothing_voxels`` voxels along its length (ends fixed) and resampled.
+
+4. **Radius.** The radius at each point is its exact Euclidean distance to the mesh surface
+   (nearest point on a triangle, Ericson 2005 *Real-Time Collision Detection* 5.1.5), not the
+   voxel distance transform; for ``capped`` lumens the caps are excluded.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "CenterlineGraph",
+    "extract_centerline",
+    "shortest_path",
+    "smooth_and_resample",
+    "write_centerline_csv",
+    "read_centerline_csv",
+    "centerline_file",
+    "point_mesh_distance",
+    "lumen_voxels",
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# result type
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class CenterlineGraph:
+    """Centerline as a graph of branches (polylines) between nodes (ends and junctions).
+
+    ``branches[i]`` is an (n_i, 3) polyline in metres from node ``branch_nodes[i, 0]`` to node
+    ``branch_nodes[i, 1]`` (its first and last points equal those nodes' positions);
+    ``radii[i]`` the (n_i,) lumen radius (distance to the wall) at those points.
+    """
+
+    branches: list[np.ndarray]
+    radii: list[np.ndarray]
+    branch_nodes: np.ndarray  # (n_branches, 2) int
+    nodes: np.ndarray  # (n_nodes, 3) m
+    node_radius: np.ndarray  # (n_nodes,) m
+    voxel_size_m: float
+    lumen_mode: str
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_branches(self) -> int:
+        return len(self.branches)
+
+    @property
+    def node_degree(self) -> np.ndarray:
+        deg = np.zeros(len(self.nodes), dtype=int)
+        for a, b in self.branch_nodes:
+            deg[a] += 1
+            deg[b] += 1
+        return deg
+
+    @property
+    def ends(self) -> np.ndarray:
+        """Indices of end nodes (degree 1)."""
+        return np.nonzero(self.node_degree == 1)[0]
+
+    @property
+    def junctions(self) -> np.ndarray:
+        """Indices of junction nodes (degree >= 3)."""
+        return np.nonzero(self.node_degree >= 3)[0]
+
+    @property
+    def adjacency(self) -> dict[int, list[tuple[int, int]]]:
+        """node -> list of (neighbouring node, branch index)."""
+        adj: dict[int, list[tuple[int, int]]] = {i: [] for i in range(len(self.nodes))}
+        for k, (a, b) in enumerate(self.branch_nodes):
+            adj[int(a)].append((int(b), k))
+            adj[int(b)].append((int(a), k))
+        return adj
+
+    def branch_length(self, i: int) -> float:
+        return float(np.linalg.norm(np.diff(self.branches[i], axis=0), axis=1).sum())
+
+    @property
+    def total_length_m(self) -> float:
+        return float(sum(self.branch_length(i) for i in range(self.n_branches)))
+
+    def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All branch points stacked -> (points (N, 3), radii (N,), branch_id (N,))."""
+        if not self.branches:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=int)
+        pts = np.concatenate(self.branches)
+        rad = np.concatenate(self.radii)
+        bid = np.concatenate([np.full(len(b), i) for i, b in enumerate(self.branches)])
+        return pts, rad, bid
+
+    def is_connected(self) -> bool:
+        if len(self.nodes) == 0:
+            return False
+        seen = {0}
+        stack = [0]
+        adj = self.adjacency
+        while stack:
+            n = stack.pop()
+            for m, _ in adj[n]:
+                if m not in seen:
+                    seen.add(m)
+                    stack.append(m)
+        return len(seen) == len(self.nodes)
+
+    def summary(self) -> str:
+        deg = self.node_degree
+        lines = [
+            f"centerline: {self.n_branches} branches, {len(self.ends)} ends, "
+            f"{len(self.junctions)} junctions, total length {self.total_length_m:.4g} m, "
+            f"connected {'yes' if self.is_connected() else 'no'}",
+            f"  lumen mode {self.lumen_mode}, voxel size {self.voxel_size_m * 1e3:.3g} mm",
+        ]
+        for i in self.ends:
+            lines.append(
+                f"  end {i}: ({', '.join(f'{c:.4g}' for c in self.nodes[i])}) m, radius "
+                f"{self.node_radius[i] * 1e3:.3g} mm"
+            )
+        for i in np.nonzero(deg >= 3)[0]:
+            lines.append(
+                f"  junction {i} (degree {deg[i]}): ({', '.join(f'{c:.4g}' for c in self.nodes[i])}) m"
+            )
+        for note in self.info.get("notes", []):
+            lines.append(f"  note: {note}")
+        return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# geometry helpers
+# ----------------------------------------------------------------------------------------------
+def _closest_point_on_triangles(p, a, b, c):
+    """Closest points on triangles (a, b, c) to points p, all (n, 3) (Ericson 2005, 5.1.5)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1 = np.einsum("ij,ij->i", ab, ap)
+    d2 = np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3 = np.einsum("ij,ij->i", ab, bp)
+    d4 = np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5 = np.einsum("ij,ij->i", ab, cp)
+    d6 = np.einsum("ij,ij->i", ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = vb / denom
+        w = vc / denom
+        out = a + ab * v[:, None] + ac * w[:, None]  # interior (face region)
+        # edge regions
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    m_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+    out = np.where(m_bc[:, None], b + (c - b) * t_bc[:, None], out)
+    m_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+    out = np.where(m_ac[:, None], a + ac * t_ac[:, None], out)
+    m_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+    out = np.where(m_ab[:, None], a + ab * t_ab[:, None], out)
+    # vertex regions
+    m_c = (d6 >= 0) & (d5 <= d6)
+    out = np.where(m_c[:, None], c, out)
+    m_b = (d3 >= 0) & (d4 <= d3)
+    out = np.where(m_b[:, None], b, out)
+    m_a = (d1 <= 0) & (d2 <= 0)
+    out = np.where(m_a[:, None], a, out)
+    return out
+
+
+def point_mesh_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Exact unsigned distance from each point to a triangle mesh (nearest point on a face).
+
+    Candidate faces are those whose bounding sphere can lie within the distance to the nearest
+    vertex, which is an upper bound; the result is exact.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    tri = v[f]
+    cen = tri.mean(axis=1)
+    rad = np.linalg.norm(tri - cen[:, None, :], axis=2).max(axis=1)
+    rmax = float(rad.max())
+    upper, _ = cKDTree(v).query(pts)
+    ctree = cKDTree(cen)
+    out = np.empty(len(pts))
+    chunk = 256
+    for s in range(0, len(pts), chunk):
+        sl = slice(s, s + chunk)
+        cands = ctree.query_ball_point(pts[sl], upper[sl] + rmax + 1e-12)
+        lens = np.array([len(c) for c in cands])
+        idx_p = np.repeat(np.arange(s, s + len(lens)), lens)
+        idx_f = np.concatenate([np.asarray(c, dtype=np.int64) for c in cands])
+        q = _closest_point_on_triangles(pts[idx_p], tri[idx_f, 0], tri[idx_f, 1], tri[idx_f, 2])
+        d = np.linalg.norm(pts[idx_p] - q, axis=1)
+        best = np.full(len(lens), np.inf)
+        np.minimum.at(best, idx_p - s, d)
+        out[sl] = best
+    return out
+
+
+def _ray_hit_distances(origins, dirs, vertices, faces, chunk_rows=2_000_000):
+    """Nearest positive hit distance of each ray with the mesh (Moller-Trumbore), inf if none."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1, e2 = b - a, c - a
+    out = np.full(len(origins), np.inf)
+    per = max(1, chunk_rows // max(len(f), 1))
+    for s in range(0, len(origins), per):
+        o = origins[s:s + per, None, :]
+        d = dirs[s:s + per, None, :]
+        pv = np.cross(d, e2[None])
+        det = np.einsum("rfk,fk->rf", pv, e1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / det
+            tv = o - a[None]
+            u = np.einsum("rfk,rfk->rf", tv, pv) * inv
+            qv = np.cross(tv, e1[None])
+            w = np.einsum("rfk,rfk->rf", d, qv) * inv
+            t = np.einsum("fk,rfk->rf", e2, qv) * inv
+        ok = (np.abs(det) > 1e-300) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)
+        t = np.where(ok, t, np.inf)
+        out[s:s + per] = t.min(axis=1)
+    return out
+
+
+def _boundary_loops(faces):
+    from .inspect import boundary_loops
+
+    return boundary_loops(faces)
+
+
+def _mesh_topology(vertices, faces):
+    """(is_closed, n_components, genus or None, loops)."""
+    from .inspect import _edge_face_counts, _n_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    uniq, counts = _edge_face_counts(f)
+    loops = _boundary_loops(f) if np.any(counts == 1) else []
+    closed = not loops and not np.any(counts > 2)
+    comps = _n_components(len(vertices), f)
+    chi = len(np.unique(f)) - len(uniq) + len(f)
+    g2 = 2 * comps - len(loops) - chi
+    genus = g2 // 2 if (g2 >= 0 and g2 % 2 == 0 and not np.any(counts > 2)) else None
+    return closed, comps, genus, loops
+
+
+def _cap_loops(vertices, faces, loops):
+    """Close each boundary loop with a fan of triangles around its centroid."""
+    v = [np.asarray(vertices, dtype=float)]
+    f = [np.asarray(faces, dtype=np.int64)]
+    n = len(v[0])
+    for lp in loops:
+        c = v[0][lp].mean(axis=0)
+        v.append(c[None])
+        nxt = np.roll(lp, -1)
+        f.append(np.column_stack([lp, nxt, np.full(len(lp), n)]))
+        n += 1
+    return np.concatenate(v), np.concatenate(f)
+
+
+# ----------------------------------------------------------------------------------------------
+# voxelisation
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class _Grid:
+    origin: np.ndarray  # centre of voxel (0, 0, 0)
+    pitch: float
+    shape: tuple[int, int, int]
+
+    def centers(self, idx):
+        return self.origin + self.pitch * np.asarray(idx, dtype=float)
+
+
+def _make_grid(bmin, bmax, pitch, pad=3) -> _Grid:
+    # a generic sub-voxel offset keeps voxel centres off mesh vertices and edges
+    origin = bmin - pitch * (pad - 0.5) + pitch * np.array([0.1123, 0.2357, 0.3613])
+    shape = tuple(int(x) for x in np.ceil((bmax - origin) / pitch).astype(int) + pad)
+    return _Grid(origin, float(pitch), shape)
+
+
+def _inside_parity(vertices, faces, grid: _Grid) -> np.ndarray:
+    """Voxel centres inside a closed surface: parity of crossings along +z for each column."""
+    v = (np.asarray(vertices, dtype=float) - grid.origin) / grid.pitch  # grid units
+    tri = v[np.asarray(faces, dtype=np.int64)]
+    nx, ny, nz = grid.shape
+    x, y, z = tri[:, :, 0], tri[:, :, 1], tri[:, :, 2]
+    i0 = np.clip(np.ceil(x.min(1)).astype(int), 0, nx)
+    i1 = np.clip(np.floor(x.max(1)).astype(int), -1, nx - 1)
+    j0 = np.clip(np.ceil(y.min(1)).astype(int), 0, ny)
+    j1 = np.clip(np.floor(y.max(1)).astype(int), -1, ny - 1)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    cnt = ni * nj
+    toggles = np.zeros((nx, ny, nz + 1), dtype=np.int8)
+    if cnt.sum() == 0:
+        return np.zeros(grid.shape, dtype=bool)
+    t_id = np.repeat(np.arange(len(tri)), cnt)
+    local = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    ci = i0[t_id] + local // np.maximum(nj[t_id], 1)
+    cj = j0[t_id] + local % np.maximum(nj[t_id], 1)
+    px, py = ci.astype(float), cj.astype(float)
+    ax, ay, az = x[t_id, 0], y[t_id, 0], z[t_id, 0]
+    bx, by, bz = x[t_id, 1], y[t_id, 1], z[t_id, 1]
+    cx, cy, cz = x[t_id, 2], y[t_id, 2], z[t_id, 2]
+    det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l1 = ((px - ax) * (cy - ay) - (cx - ax) * (py - ay)) / det
+        l2 = ((bx - ax) * (py - ay) - (px - ax) * (by - ay)) / det
+    l0 = 1.0 - l1 - l2
+    ok = (np.abs(det) > 1e-14) & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
+    zc = l0 * az + l1 * bz + l2 * cz
+    k = np.clip(np.ceil(zc[ok]).astype(int), 0, nz)
+    np.add.at(toggles, (ci[ok], cj[ok], k), 1)
+    parity = np.cumsum(toggles, axis=2, dtype=np.int32)[:, :, :nz] % 2
+    return parity.astype(bool)
+
+
+def _surface_voxels(vertices, faces, grid: _Grid) -> np.ndarray:
+    """Voxels touched by the surface: triangles sampled at <= pitch/3 spacing."""
+    v = (np.asarray(vertices, dtype=float) - grid.origin) / grid.pitch
+    tri = v[np.asarray(faces, dtype=np.int64)]
+    edge = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+    nsub = np.maximum(1, np.ceil(edge * 3.0).astype(int))
+    out = np.zeros(grid.shape, dtype=bool)
+    for n in np.unique(nsub):
+        sel = tri[nsub == n]
+        ii, jj = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = ii + jj <= n
+        w1, w2 = ii[keep] / n, jj[keep] / n
+        w0 = 1.0 - w1 - w2
+        pts = (sel[:, None, 0] * w0[None, :, None] + sel[:, None, 1] * w1[None, :, None]
+               + sel[:, None, 2] * w2[None, :, None]).reshape(-1, 3)
+        idx = np.rint(pts).astype(int)
+        good = np.all((idx >= 0) & (idx < np.array(grid.shape)), axis=1)
+        idx = idx[good]
+        out[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    return out
+
+
+_DIRS26 = [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)]
+
+
+def _escape_count(wall: np.ndarray) -> np.ndarray:
+    """For each voxel, how many of the 26 lattice directions reach the grid border unblocked.
+
+    Exact directional sweep: esc_d(x) = free(x) and esc_d(x + d), esc_d = True outside the grid.
+    """
+    free = ~wall
+    count = np.zeros(wall.shape, dtype=np.uint8)
+    for d in _DIRS26:
+        a = next(i for i in range(3) if d[i] != 0)
+        others = [i for i in range(3) if i != a]
+        fa = np.moveaxis(free, a, 0)
+        ca = np.moveaxis(count, a, 0)
+        s1, s2 = d[others[0]], d[others[1]]
+        n = fa.shape[0]
+        order = range(n - 1, -1, -1) if d[a] > 0 else range(n)
+        prev = np.ones(fa.shape[1:], dtype=bool)
+        padded = np.ones((fa.shape[1] + 2, fa.shape[2] + 2), dtype=bool)
+        for i in order:
+            padded[1:-1, 1:-1] = prev
+            shifted = padded[1 + s1:1 + s1 + fa.shape[1], 1 + s2:1 + s2 + fa.shape[2]]
+            cur = fa[i] & shifted
+            ca[i] += cur
+            prev = cur
+    return count
+
+
+def _largest_component(mask: np.ndarray, connectivity: int = 1):
+    from scipy import ndimage
+
+    struct = ndimage.generate_binary_structure(3, connectivity)
+    lab, n = ndimage.label(mask, structure=struct)
+    if n == 0:
+        return np.zeros_like(mask), 0, lab, np.zeros(1, dtype=np.int64)
+    sizes = np.bincount(lab.ravel())
+    sizes[0] = 0
+    return lab == int(np.argmax(sizes)), n, lab, sizes
+
+
+def _choose_mode(closed, comps, genus, loops) -> str:
+    if not closed:
+        return "capped" if loops else "inside"
+    if comps == 1 and genus == 0:
+        return "inside"
+    return "cavity"
+
+
+def _surface_samples(v, f, n, rng):
+    """Area-uniform random points on the surface -> (points, unit face normals, face size)."""
+    tri = v[f]
+    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(cr, axis=1)
+    good = area > 0
+    fi = rng.choice(np.nonzero(good)[0], n, p=area[good] / area[good].sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    flip = r1 + r2 > 1
+    r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
+    pts = tri[fi, 0] + r1[:, None] * (tri[fi, 1] - tri[fi, 0]) + r2[:, None] * (tri[fi, 2] - tri[fi, 0])
+    size = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    return pts, cr[fi] / area[fi, None], size[fi]
+
+
+def _shrinking_ball_radius(samples, normals, query_idx, r_max, min_sep, n_iter=40, k=32):
+    """Radius of the largest empty ball touching each query sample on its normal side.
+
+    Shrinking-ball medial-axis estimate (Ma, Bae & Choi 2012): start with radius r_max, then
+    repeatedly shrink to the ball through p and a sample q inside it,
+    r = |p - q|^2 / (2 n . (q - p)), until no sample lies inside. Samples closer to p than
+    ``min_sep`` (its face size) are ignored: on a faceted surface they only measure the facet
+    kinks, not the lumen.
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(samples)
+    p = samples[query_idx]
+    n = normals[query_idx]
+    sep = np.asarray(min_sep, dtype=float)
+    r = np.full(len(p), float(r_max))
+    active = np.ones(len(p), dtype=bool)
+    for _ in range(n_iter):
+        if not active.any():
+            break
+        ai = np.nonzero(active)[0]
+        c = p[ai] + r[ai, None] * n[ai]
+        dist, j = tree.query(c, k=k)
+        q = samples[j]  # (m, k, 3)
+        dq = q - p[ai, None, :]
+        denom = 2.0 * np.einsum("ik,ijk->ij", n[ai], dq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r_new = np.einsum("ijk,ijk->ij", dq, dq) / denom
+        ok = ((dist < r[ai, None] * (1 - 1e-6)) & (np.linalg.norm(dq, axis=2) > sep[ai, None])
+              & (denom > 0) & (r_new < r[ai, None]))
+        r_cand = np.where(ok, r_new, np.inf).min(axis=1)
+        shrink = np.isfinite(r_cand)
+        r[ai[shrink]] = r_cand[shrink]
+        active[ai[~shrink]] = False
+    return r
+
+
+def _estimate_min_diameter(vertices, faces, mode, loops, rng) -> float:
+    """Smallest lumen diameter (m): min of the opening diameters and of the 10th percentile of
+    the lumen-side shrinking-ball diameters (a shape-diameter estimate)."""
+    v = np.asarray(vertices, dtype=float)
+    f = np.asarray(faces, dtype=np.int64)
+    cands = []
+    for lp in loops:
+        pp = v[lp]
+        cands.append(2.0 * np.linalg.norm(pp - pp.mean(axis=0), axis=1).mean())
+    diag = float(np.linalg.norm(v.max(0) - v.min(0)))
+    if mode == "capped":
+        cv, cf = _cap_loops(v, f, loops)
+        tri = cv[cf]
+        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
+        sign = -1.0 if vol > 0 else 1.0  # lumen side is opposite to the outward normal
+    elif mode == "inside":
+        tri = v[f]
+        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
+        sign = -1.0 if vol > 0 else 1.0
+    else:  # cavity: outward normals of the wall solid point into the lumen on its inner sheet
+        tri = v[f]
+        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
+        sign = 1.0 if vol > 0 else -1.0
+    # shrinking balls from the vertices along their (area-weighted) vertex normals, with the
+    # other vertices as samples: vertices lie on the true surface, so facet kinks do not bias it
+    tv = v[f]
+    fn = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    vn = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(vn, f[:, k], fn)
+    ln = np.linalg.norm(vn, axis=1)
+    ok = ln > 0
+    vn[ok] /= ln[ok, None]
+    q = np.nonzero(ok)[0]
+    if len(q) > 5000:
+        q = rng.choice(q, 5000, replace=False)
+    # ignore near-coincident vertices (closer than half the mean incident edge length)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    el = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    esum = np.bincount(e.ravel(), weights=np.repeat(el, 2), minlength=len(v))
+    ecnt = np.bincount(e.ravel(), minlength=len(v))
+    sep = 0.5 * esum[q] / np.maximum(ecnt[q], 1)
+    r = _shrinking_ball_radius(v, sign * vn, q, r_max=diag, min_sep=sep)
+    r = r[r < 0.5 * diag]
+    if len(r) >= 10:
+        cands.append(float(2.0 * np.percentile(r, 5)))
+    if not cands:
+        raise ValueError("could not estimate the lumen diameter; pass voxel_size explicitly")
+    return float(min(cands))
+
+
+def lumen_voxels(mesh, *, voxel_size=None, lumen="auto", max_voxels=6_000_000, seed=0):
+    """Voxelised lumen -> (mask, grid, mode, info). See the module docstring, step 1."""
+    v = np.asarray(mesh.vertices, dtype=float)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    if len(v) == 0 or len(f) == 0:
+        raise ValueError("mesh is empty")
+    closed, comps, genus, loops = _mesh_topology(v, f)
+    mode = _choose_mode(closed, comps, genus, loops) if lumen == "auto" else lumen
+    if mode not in ("capped", "inside", "cavity"):
+        raise ValueError(f"lumen must be 'auto', 'capped', 'inside' or 'cavity', got {lumen!r}")
+    if mode == "capped" and not loops:
+        raise ValueError("lumen='capped' needs an open surface with boundary loops")
+    info: dict = {"closed": closed, "components": comps, "genus": genus,
+                  "n_openings": len(loops), "notes": []}
+    bmin, bmax = v.min(axis=0), v.max(axis=0)
+    budget_pitch = float(np.cbrt(np.prod(bmax - bmin) / max_voxels))
+    if voxel_size is None:
+        d_min = _estimate_min_diameter(v, f, mode, loops, np.random.default_rng(seed))
+        info["estimated_min_diameter_m"] = d_min
+        pitch = max(d_min / 8.0, budget_pitch)
+        if pitch > d_min / 8.0 * 1.0001:
+            info["notes"].append(
+                f"voxel size limited by max_voxels={max_voxels}: {pitch * 1e3:.3g} mm = smallest "
+                f"lumen diameter / {d_min / pitch:.2g} (target /8)"
+            )
+    else:
+        pitch = float(voxel_size)
+        if not np.isfinite(pitch) or pitch <= 0:
+            raise ValueError(f"voxel_size must be a positive length in metres, got {voxel_size!r}")
+        n_vox = np.prod((bmax - bmin) / pitch + 6)
+        if n_vox > 20 * max_voxels:
+            raise ValueError(f"voxel_size {pitch:g} m gives about {n_vox:.3g} voxels; increase it")
+    grid = _make_grid(bmin, bmax, pitch)
+    if mode == "capped":
+        cv, cf = _cap_loops(v, f, loops)
+        mask = _inside_parity(cv, cf, grid)
+    elif mode == "inside":
+        mask = _inside_parity(v, f, grid)
+    else:
+        wall = _inside_parity(v, f, grid) | _surface_voxels(v, f, grid)
+        esc = _escape_count(wall)
+        free = ~wall
+        core, n_core, _, sizes = _largest_component(free & (esc <= 4), 1)
+        if not core.any():
+            raise ValueError("no enclosed lumen found inside the closed wall (is it a thick wall?)")
+        from scipy import ndimage
+
+        lab, _ = ndimage.label(free & (esc <= 9), structure=ndimage.generate_binary_structure(3, 1))
+        ids = np.unique(lab[core])
+        mask = np.isin(lab, ids[ids > 0])
+        info["discarded_enclosed_pockets"] = int(max(n_core - 1, 0))
+    if not mask.any():
+        raise ValueError("the lumen is empty at this voxel size; pass a smaller voxel_size")
+    info["n_lumen_voxels"] = int(mask.sum())
+    info["grid_shape"] = grid.shape
+    return mask, grid, mode, info
+
+
+# ----------------------------------------------------------------------------------------------
+# medial tree (TEASAR) -> graph
+# ----------------------------------------------------------------------------------------------
+_FWD13 = [d for d in _DIRS26 if d > (0, 0, 0)]
+
+
+def _voxel_graph(mask: np.ndarray, pitch: float, node_cost: np.ndarray | None):
+    """Sparse 26-neighbour graph of the mask voxels; edge weight = length x mean node cost."""
+    from scipy.sparse import coo_matrix
+
+    coords = np.argwhere(mask)
+    index = -np.ones(mask.shape, dtype=np.int64)
+    index[tuple(coords.T)] = np.arange(len(coords))
+    rows, cols, w = [], [], []
+    shape = np.array(mask.shape)
+    for off in _FWD13:
+        q = coords + np.array(off)
+        ok = np.all(q < shape, axis=1) & np.all(q >= 0, axis=1)
+        j = np.full(len(coords), -1, dtype=np.int64)
+        j[ok] = index[tuple(q[ok].T)]
+        i = np.nonzero(j >= 0)[0]
+        j = j[i]
+        length = pitch * float(np.sqrt(sum(c * c for c in off)))
+        rows.append(i)
+        cols.append(j)
+        if node_cost is None:
+            w.append(np.full(len(i), length))
+        else:
+            w.append(length * 0.5 * (node_cost[i] + node_cost[j]))
+    m = len(coords)
+    g = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(m, m))
+    return coords, g.tocsr()
+
+
+def _teasar_tree(mask, edt, pitch, ball_scale=1.5, ball_const=2.0):
+    """Medial tree of the lumen voxels (TEASAR, Sato et al. 2000, with a 1/D^2 centring cost).
+
+    Root: the geodesically farthest voxel from the deepest voxel (an end). A shortest-path tree
+    from the root is computed with edge cost length / D^2 (D = distance to the wall), which keeps
+    paths on the distance ridge whatever the vessel radius. Repeatedly the farthest (geodesic,
+    Euclidean) voxel not yet covered is joined to the tree along that shortest-path tree, and
+    the voxels within ``ball_scale`` D + ``ball_const`` voxels of the new path are marked
+    covered, until every voxel is covered. Returns (coords, parent (-1 for the root), in_tree).
+    """
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    d_vox = edt[mask] / pitch
+    coords, g_len = _voxel_graph(mask, pitch, None)
+    start = int(np.argmax(d_vox))
+    dist0 = dijkstra(g_len, directed=False, indices=start)
+    reach = np.isfinite(dist0)
+    root = int(np.argmax(np.where(reach, dist0, -1)))
+    daf = dijkstra(g_len, directed=False, indices=root)
+    cost = 1.0 / np.maximum(d_vox, 0.5) ** 2
+    _, g_pen = _voxel_graph(mask, pitch, cost)
+    _, pred = dijkstra(g_pen, directed=False, indices=root, return_predecessors=True)
+    covered = ~np.isfinite(daf)
+    in_tree = np.zeros(len(coords), dtype=bool)
+    in_tree[root] = True
+    tree = cKDTree(coords)
+    radius = ball_scale * d_vox + ball_const
+    order_daf = np.where(np.isfinite(daf), daf, -1.0)
+    n_iter = 0
+    while True:
+        cand = np.where(covered, -1.0, order_daf)
+        target = int(np.argmax(cand))
+        if cand[target] < 0:
+            break
+        path = [target]
+        while not in_tree[path[-1]]:
+            nxt = int(pred[path[-1]])
+            if nxt < 0:
+                break
+            path.append(nxt)
+        path = np.array(path)
+        in_tree[path] = True
+        covered[path] = True
+        for nb in tree.query_ball_point(coords[path], radius[path]):
+            covered[nb] = True
+        n_iter += 1
+        if n_iter > 100_000:  # pragma: no cover - every iteration covers >= 1 voxel
+            break
+    parent = np.where(in_tree, pred, -1)
+    parent[root] = -1
+    return coords, parent, in_tree, root
+
+
+def _tree_branches(parent, in_tree, root):
+    """Branches of the tree (voxel index paths between ends/junctions) -> (node voxel list,
+    list of (node_a, node_b, path))."""
+    idx = np.nonzero(in_tree)[0]
+    n_child = np.zeros(len(parent), dtype=int)
+    np.add.at(n_child, parent[idx][parent[idx] >= 0], 1)
+    degree = n_child + (parent >= 0)
+    is_node = in_tree & (degree != 2)
+    is_node[root] = True
+    node_ids = np.nonzero(is_node)[0]
+    node_of = {int(v): k for k, v in enumerate(node_ids)}
+    branches = []
+    for v in node_ids:
+        if v == root:
+            continue
+        path = [int(v)]
+        cur = int(v)
+        while True:
+            cur = int(parent[cur])
+            path.append(cur)
+            if is_node[cur]:
+                break
+        branches.append((node_of[int(v)], node_of[cur], path))
+    return node_ids, branches
+
+
+def _gaussian_smooth_polyline(p: np.ndarray, sigma_pts: float) -> np.ndarray:
+    """Gaussian smoothing along a polyline by point index; the first and last points are fixed
+    and the window shrinks symmetrically near them (no end bias)."""
+    if len(p) < 3 or sigma_pts <= 0:
+        return p.copy()
+    half = int(np.ceil(3 * sigma_pts))
+    k = np.arange(-half, half + 1)
+    w = np.exp(-0.5 * (k / sigma_pts) ** 2)
+    out = p.copy()
+    n = len(p)
+    for i in range(1, n - 1):
+        h = min(half, i, n - 1 - i)
+        kk = np.arange(-h, h + 1)
+        ww = w[half - h:half + h + 1]
+        out[i] = (ww[:, None] * p[i + kk]).sum(0) / ww.sum()
+    return out
+
+
+def _resample_polyline(p: np.ndarray, spacing: float) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return p[[0, -1]]
+    n = max(2, int(np.round(s[-1] / spacing)) + 1)
+    t = np.linspace(0.0, s[-1], n)
+    return np.column_stack([np.interp(t, s, p[:, k]) for k in range(3)])
+
+
+def _simplify(edges: dict, n_nodes: int, pos_of_path, node_d, spur_factor: float):
+    """Prune terminal branches shorter than spur_factor x D(junction); merge degree-2 nodes."""
+    next_key = [max(edges, default=-1) + 1]
+
+    def degrees():
+        deg = np.zeros(n_nodes, dtype=int)
+        for a, b, _ in edges.values():
+            deg[a] += 1
+            deg[b] += 1
+        return deg
+
+    def merge_degree_two():
+        while True:
+            deg = degrees()
+            done = True
+            for n in np.nonzero(deg == 2)[0]:
+                inc = [k for k, (a, b, _) in edges.items() if a == n or b == n]
+                if len(inc) != 2:
+                    continue
+                a1, b1, p1 = edges.pop(inc[0])
+                a2, b2, p2 = edges.pop(inc[1])
+                if a1 == n:
+                    a1, b1, p1 = b1, a1, p1[::-1]
+                if b2 == n:
+                    a2, b2, p2 = b2, a2, p2[::-1]
+                edges[next_key[0]] = (a1, b2, p1 + p2[1:])
+                next_key[0] += 1
+                done = False
+                break
+            if done:
+                return
+
+    removed = 0
+    while True:
+        merge_degree_two()
+        deg = degrees()
+        spurs = []
+        for k, (a, b, path) in edges.items():
+            if deg[a] == 1 and deg[b] >= 3:
+                junc = b
+            elif deg[b] == 1 and deg[a] >= 3:
+                junc = a
+            else:
+                continue
+            length = float(np.linalg.norm(np.diff(pos_of_path(path), axis=0), axis=1).sum())
+            if length < spur_factor * node_d[junc]:
+                spurs.append((length, k))
+        if not spurs:
+            return removed
+        del edges[min(spurs)[1]]
+        removed += 1
+
+
+def _unit_normals(t: np.ndarray):
+    """Two unit vectors orthogonal to each (unit) tangent row."""
+    ref = np.where(np.abs(t[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    n1 = np.cross(t, ref)
+    n1 /= np.linalg.norm(n1, axis=1, keepdims=True)
+    n2 = np.cross(t, n1)
+    return n1, n2
+
+
+def _tangents(p: np.ndarray) -> np.ndarray:
+    t = np.gradient(p, axis=0)
+    nrm = np.linalg.norm(t, axis=1, keepdims=True)
+    return t / np.where(nrm > 0, nrm, 1.0)
+
+
+class _Distance:
+    """Exact distance to the mesh surface, D(p)."""
+
+    def __init__(self, vertices, faces):
+        self.v = np.asarray(vertices, dtype=float)
+        self.f = np.asarray(faces, dtype=np.int64)
+
+    def __call__(self, pts):
+        return point_mesh_distance(pts, self.v, self.f)
+
+
+def _recenter(p, dist: _Distance, max_step, fixed, n_iter=3):
+    """Move points within their normal plane towards the maximum of the wall distance D.
+
+    For a tube D = r - |rho| (rho = offset from the axis), so with probes at +-delta along a
+    normal n (delta >= |rho|) D(p + delta n) - D(p - delta n) = -2 rho.n: the step
+    0.5 sum_i [D(p + delta n_i) - D(p - delta n_i)] n_i removes the offset; delta = D(p) / 2.
+    Steps are clamped to ``max_step``; rows with ``fixed`` are not moved.
+    """
+    p = p.copy()
+    if len(p) < 3:
+        return p
+    for _ in range(n_iter):
+        t = _tangents(p)
+        n1, n2 = _unit_normals(t)
+        d0 = dist(p)
+        delta = 0.5 * d0[:, None]
+        probes = np.concatenate([p + delta * n1, p - delta * n1, p + delta * n2, p - delta * n2])
+        dp = dist(probes).reshape(4, len(p))
+        step = 0.5 * ((dp[0] - dp[1])[:, None] * n1 + (dp[2] - dp[3])[:, None] * n2)
+        norm = np.linalg.norm(step, axis=1, keepdims=True)
+        step *= np.minimum(1.0, max_step / np.maximum(norm, 1e-300))
+        step[fixed] = 0.0
+        p += step
+    return p
+
+
+def _junction_from_lines(j_old, r_j, branch_pts, dist: _Distance):
+    """Bifurcation point as the least-squares meeting point of the incident branches' axes.
+
+    Each incident branch (points ordered away from the junction) contributes the line fitted
+    (principal direction) to its points at distance r_j .. 3 r_j from the provisional junction,
+    i.e. outside the junction region where voxel paths are ill-defined. The point x minimising
+    sum_i |(I - d_i d_i^T)(x - c_i)|^2 is returned, or ``j_old`` if the lines are (nearly)
+    parallel or the point is implausible (outside the lumen, or farther than 3 r_j).
+    """
+    a_sum = np.zeros((3, 3))
+    b_sum = np.zeros(3)
+    n_lines = 0
+    for pts in branch_pts:
+        dd = np.linalg.norm(pts - j_old, axis=1)
+        sel = pts[(dd >= r_j) & (dd <= 3.0 * r_j)]
+        if len(sel) < 3:
+            continue
+        c = sel.mean(axis=0)
+        _, sv, vt = np.linalg.svd(sel - c, full_matrices=False)
+        if sv[0] <= 0:
+            continue
+        d = vt[0]
+        m = np.eye(3) - np.outer(d, d)
+        a_sum += m
+        b_sum += m @ c
+        n_lines += 1
+    if n_lines < 2:
+        return j_old
+    w = np.linalg.eigvalsh(a_sum)
+    if w[0] < 0.05 * n_lines:  # all lines nearly parallel: no well-defined meeting point
+        return j_old
+    x = np.linalg.solve(a_sum, b_sum)
+    if np.linalg.norm(x - j_old) > 3.0 * r_j or dist(x[None])[0] < 0.5 * r_j:
+        return j_old
+    return x
+
+
+def _trim_tail(d: np.ndarray, pts: np.ndarray, factor: float = 0.75) -> int:
+    """Number of leading points (from an end) to drop: a tail reaching for a corner of the end
+    cross-section has a wall distance well below that of the branch behind it."""
+    n = len(pts)
+    if n < 4:
+        return 0
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    k = 0
+    while k < n - 3:
+        window = (s > s[k]) & (s <= s[k] + 2.0 * max(np.median(d), d[k]))
+        ref = d[window].max() if window.any() else d[k]
+        if d[k] >= factor * ref:
+            break
+        k += 1
+    return k
+
+
+def extract_centerline(
+    mesh,
+    *,
+    voxel_size: float | None = None,
+    lumen: str = "auto",
+    max_voxels: int = 6_000_000,
+    spur_factor: float = 1.5,
+    smoothing_voxels: float = 2.0,
+    spacing: float | None = None,
+) -> CenterlineGraph:
+    """Centerline graph of a tubular surface mesh in metres (see the module docstring).
+
+    ``voxel_size`` (m) defaults to 1/8 of the estimated smallest lumen diameter within the
+    ``max_voxels`` budget; ``lumen`` is "auto", "capped", "inside" or "cavity"; terminal branches
+    shorter than ``spur_factor`` x the junction radius are pruned; branches are smoothed with a
+    Gaussian of ``smoothing_voxels`` voxels and resampled every ``spacing`` m (default: one
+    voxel). Post-processing on the exact wall distance D: end tails that reach into a corner of
+    the end section are trimmed, junctions are moved to the local maximum of D (centre of the
+    largest inscribed ball), points are re-centred in their normal plane, and for ``capped``
+    lumens each end is extended straight to the centre of its opening.
+    """
+    from scipy import ndimage
+
+    mask, grid, mode, info = lumen_voxels(mesh, voxel_size=voxel_size, lumen=lumen,
+                                          max_voxels=max_voxels)
+    h = grid.pitch
+    keep, n_comp, _, _ = _largest_component(mask, 3)
+    if n_comp > 1:
+        info["notes"].append(f"kept the largest of {n_comp} disconnected lumen pieces")
+    mask = keep
+    edt = ndimage.distance_transform_edt(mask) * h
+    coords, parent, in_tree, root = _teasar_tree(mask, edt, h)
+    node_vox, vbranches = _tree_branches(parent, in_tree, root)
+    d_all = edt[tuple(coords.T)]
+    node_d = d_all[node_vox]
+
+    def pos_of_path(path):
+        return grid.centers(coords[path])
+
+    edges = {k: (a, b, list(path)) for k, (a, b, path) in enumerate(vbranches)}
+    removed = _simplify(edges, len(node_vox), pos_of_path, node_d, spur_factor)
+    if not edges:
+        raise ValueError("no centerline branch found; pass a smaller voxel_size")
+    used = sorted({a for a, _, _ in edges.values()} | {b for _, b, _ in edges.values()})
+    renum = {n: i for i, n in enumerate(used)}
+    edge_list = [(renum[a], renum[b], path) for a, b, path in edges.values()]
+    n_nodes = len(used)
+    deg = np.zeros(n_nodes, dtype=int)
+    for a, b, _ in edge_list:
+        deg[a] += 1
+        deg[b] += 1
+    nodes = grid.centers(coords[node_vox[used]])
+
+    v = np.asarray(mesh.vertices, dtype=float)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    dist = _Distance(v, f)
+    # junctions: meeting point of the incident branch axes (the voxel-tree merge point is
+    # ill-defined inside the junction region, where the wall distance is nearly flat)
+    node_r = dist(nodes)
+    cut_r = node_r.copy()
+    for j in np.nonzero(deg >= 3)[0]:
+        inc = []
+        for a, b, path in edge_list:
+            if a == j:
+                inc.append(pos_of_path(path))
+            if b == j:
+                inc.append(pos_of_path(path)[::-1])
+        new_pos = _junction_from_lines(nodes[j], node_r[j], inc, dist)
+        moved = float(np.linalg.norm(new_pos - nodes[j]))
+        nodes[j] = new_pos
+        node_r[j] = dist(new_pos[None])[0]
+        cut_r[j] = node_r[j] + moved
+
+    openings = np.zeros((0, 3))
+    if mode == "capped":
+        openings = np.array([v[lp].mean(axis=0) for lp in _mesh_topology(v, f)[3]]).reshape(-1, 3)
+    spacing = h if spacing is None else float(spacing)
+    branches, bnodes = [], []
+    for a, b, path in edge_list:
+        pts = pos_of_path(path)
+        d = dist(pts)
+        lo, hi = 0, len(pts)
+        if deg[a] == 1:
+            lo = _trim_tail(d, pts)
+        if deg[b] == 1:
+            hi = len(pts) - _trim_tail(d[::-1], pts[::-1])
+        # near a junction, replace the voxel path inside the junction ball by a straight join
+        if deg[a] >= 3:
+            near = np.nonzero(np.linalg.norm(pts - nodes[a], axis=1) <= cut_r[a])[0]
+            lo = max(lo, int(near.max()) + 1 if len(near) else lo)
+        if deg[b] >= 3:
+            near = np.nonzero(np.linalg.norm(pts - nodes[b], axis=1) <= cut_r[b])[0]
+            hi = min(hi, int(near.min()) if len(near) else hi)
+        lo = min(lo, len(pts) - 1)
+        hi = max(hi, lo + 1)
+        core = pts[lo:hi]
+        pts = np.vstack([nodes[a][None] if deg[a] >= 3 else core[:1], core,
+                         nodes[b][None] if deg[b] >= 3 else core[-1:]])
+        pts = pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12])]
+        pts = _gaussian_smooth_polyline(pts, smoothing_voxels)
+        pts = _resample_polyline(pts, min(spacing, h))
+        fixed = np.zeros(len(pts), dtype=bool)
+        for node, is_first in ((a, True), (b, False)):
+            if deg[node] >= 3:
+                near = np.linalg.norm(pts - nodes[node], axis=1) < 1.5 * node_r[node]
+                fixed |= near
+        pts = _recenter(pts, dist, max_step=h, fixed=fixed)
+        pts = _gaussian_smooth_polyline(pts, 1.0)
+        for node, is_first in ((a, True), (b, False)):
+            if deg[node] != 1 or len(openings) == 0:
+                continue
+            e = pts[0] if is_first else pts[-1]
+            dd = np.linalg.norm(openings - e, axis=1)
+            j = int(np.argmin(dd))
+            r_end = float(dist(e[None])[0])
+            if dd[j] <= 4.0 * max(r_end, h) + 2 * h:
+                pts = np.vstack([openings[j], pts]) if is_first else np.vstack([pts, openings[j]])
+        pts = _resample_polyline(pts, spacing)
+        for node, idx in ((a, 0), (b, -1)):
+            if deg[node] == 1:
+                nodes[node] = pts[idx]
+            else:
+                pts[idx] = nodes[node]
+        branches.append(pts)
+        bnodes.append((a, b))
+    allp = np.concatenate(branches + [nodes])
+    alld = dist(allp)
+    radii, off = [], 0
+    for pts in branches:
+        radii.append(alld[off:off + len(pts)])
+        off += len(pts)
+    info["removed_spurs"] = removed
+    return CenterlineGraph(
+        branches=branches,
+        radii=radii,
+        branch_nodes=np.array(bnodes, dtype=int).reshape(-1, 2),
+        nodes=nodes,
+        node_radius=alld[off:],
+        voxel_size_m=h,
+        lumen_mode=mode,
+        info=info,
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# paths
+# ----------------------------------------------------------------------------------------------
+def shortest_path(graph: CenterlineGraph, start_point, goal_point, *, return_radii: bool = False):
+    """Shortest polyline along the centerline between the centerline points nearest to
+    ``start_point`` and ``goal_point`` (Dijkstra on the branch polylines) -> (K, 3) m
+    (and (K,) radii with ``return_radii``)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    n_nodes = len(graph.nodes)
+    pts = [graph.nodes]
+    rad = [graph.node_radius]
+    rows, cols, w = [], [], []
+    nid = n_nodes
+    for (a, b), br, rr in zip(graph.branch_nodes, graph.branches, graph.radii):
+        inner = len(br) - 2
+        ids = np.concatenate([[a], nid + np.arange(inner), [b]]).astype(np.int64)
+        pts.append(br[1:-1])
+        rad.append(rr[1:-1])
+        nid += inner
+        seg = np.linalg.norm(np.diff(br, axis=0), axis=1)
+        rows.append(ids[:-1])
+        cols.append(ids[1:])
+        w.append(np.maximum(seg, 1e-15))
+    allp = np.concatenate(pts)
+    allr = np.concatenate(rad)
+    m = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(len(allp), len(allp))).tocsr()
+    s = int(np.argmin(np.linalg.norm(allp - np.asarray(start_point, float), axis=1)))
+    g = int(np.argmin(np.linalg.norm(allp - np.asarray(goal_point, float), axis=1)))
+    dist, pred = dijkstra(m, directed=False, indices=s, return_predecessors=True)
+    if not np.isfinite(dist[g]):
+        raise ValueError("start and goal points are nearest to disconnected parts of the centerline")
+    seq = [g]
+    while seq[-1] != s:
+        seq.append(int(pred[seq[-1]]))
+    seq = seq[::-1]
+    return (allp[seq], allr[seq]) if return_radii else allp[seq]
+
+
+def smooth_and_resample(path, spacing: float, *, tolerance: float | None = None) -> np.ndarray:
+    """Smoothing cubic B-spline through a polyline, resampled at equal arc length -> (K, 3).
+
+    ``scipy.interpolate.splprep`` with smoothing factor s = m * tolerance^2 (m points), i.e. the
+    spline may deviate from the points by about ``tolerance`` (m) rms; default spacing / 4.
+    """
+    from scipy.interpolate import splev, splprep
+
+    p = np.asarray(path, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 2:
+        raise ValueError(f"path must have shape (m, 3) with m >= 2, got {p.shape}")
+    spacing = float(spacing)
+    if not np.isfinite(spacing) or spacing <= 0:
+        raise ValueError(f"spacing must be a positive length in metres, got {spacing!r}")
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-12])
+    p = p[keep]
+    if len(p) < 2:
+        raise ValueError("path has fewer than two distinct points")
+    tol = spacing / 4.0 if tolerance is None else float(tolerance)
+    k = min(3, len(p) - 1)
+    tck, _ = splprep(p.T, s=len(p) * tol**2, k=k)
+    u = np.linspace(0.0, 1.0, max(200, 20 * len(p)))
+    dense = np.array(splev(u, tck)).T
+    seg = np.linalg.norm(np.diff(dense, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(2, int(np.round(s[-1] / spacing)) + 1)
+    uu = np.interp(np.linspace(0.0, s[-1], n), s, u)
+    return np.array(splev(uu, tck)).T
+
+
+# ----------------------------------------------------------------------------------------------
+# files
+# ----------------------------------------------------------------------------------------------
+CSV_COLUMNS = ("x_m", "y_m", "z_m", "radius_m", "branch_id")
+
+
+def write_centerline_csv(path, graph: CenterlineGraph) -> Path:
+    """CSV with columns x_m, y_m, z_m, radius_m, branch_id (points of each branch in order)."""
+    out = Path(path)
+    pts, rad, bid = graph.points()
+    with open(out, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for (x, y, z), r, b in zip(pts, rad, bid):
+            w.writerow([f"{x:.9g}", f"{y:.9g}", f"{z:.9g}", f"{r:.9g}", int(b)])
+    return out
+
+
+def read_centerline_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read a centerline CSV -> (points (N, 3), radius (N,) or NaN, branch_id (N,) or 0)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{path}: no centerline rows")
+    keys = rows[0].keys()
+    for k in ("x_m", "y_m", "z_m"):
+        if k not in keys:
+            raise ValueError(f"{path}: missing column {k!r} (have {sorted(keys)})")
+    pts = np.array([[float(r["x_m"]), float(r["y_m"]), float(r["z_m"])] for r in rows])
+    rad = np.array([float(r["radius_m"]) if "radius_m" in keys else np.nan for r in rows])
+    bid = np.array([int(float(r["branch_id"])) if "branch_id" in keys else 0 for r in rows])
+    return pts, rad, bid
+
+
+def centerline_file(path, out_csv, scale: float = 1.0, unit: str | None = None,
+                    **kwargs) -> CenterlineGraph:
+    """Load a surface mesh (see io.load_surface), extract its centerline, write the CSV.
+
+    Extra keyword arguments go to :func:`extract_centerline`. Returns the graph
+    (``graph.summary()`` is a printable description).
+    """
+    from .io import load_surface
+
+    mesh = load_surface(path, scale=scale, unit=unit)
+    graph = extract_centerline(mesh, **kwargs)
+    write_centerline_csv(out_csv, graph)
+    graph.info["source"] = str(path)
+    return graph

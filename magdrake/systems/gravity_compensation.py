@@ -1,0 +1,30 @@
+"""``ArmGravityCompensation``: feed-forward joint torques that cancel gravity on the arms.
+
+u_ff = -tau_g(q), tau_g = ``MultibodyPlant.CalcGravityGeneralizedForces`` at the measured arm
+configuration (for arms welded to the world it depends on the arm's joints and payload only).
+Without it the joint PD leaves a static sag tau_g / Kp (urdf/README.md).
+
+Ports
+-----
+Inputs: ``<arm>_state`` (12: q, v) per arm.  Outputs: ``<arm>_feedforward`` (6, N*m) per arm.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+
+class ArmGravityCompensation(LeafSystem):
+    def __init__(self, plant, arms):
+        super().__init__()
+        self._plant = plant
+        self._arms = list(arms)
+        self._context = plant.CreateDefaultContext()
+        self._inputs = [self.DeclareVectorInputPort(f"{a.name}_state", 12) for a in self._arms]
+        for k, a in enumerate(self._arms):
+            self.DeclareVectorOutputPort(f"{a.name}_feedforward", 6, lambda c, o, k=k: o.SetFromVector(self._calc(c, k)))
+
+    def _calc(self, context, k):
+        for a, port in zip(self._arms, self._inputs):
+            a.set_positions(self._context, port.Eval(context)[:6])
+        return self._arms[k].gravity_feedforward(self._context)

@@ -1,0 +1,143 @@
+"""``PermanentMagnetAllocation``: arm joint commands that realise the capsules' targets.
+
+Each control step it linearises the superposed dipole model of all arm-held magnets in their
+poses, chains it with the arms' geometric Jacobians taken from the plant (eqs. 27-30 with
+``CalcJacobianSpatialVelocity``), and takes one damped least-squares joint step with joint
+position and speed limits (``models.allocation.PermanentMagnetAllocator``).  The commanded joint
+trajectory is a ramp from the previous command to the new one over the control period, so the
+arms' PD controllers receive a continuous [q_d, v_d].
+
+Singular and near-singular arm configurations (manipulability below the threshold), joint limits
+and unmet targets are reported to the run's event log.
+
+Ports
+-----
+Inputs: ``targets`` (6R: [b_hat* or tau*, f*] per capsule), ``poses`` (6R: p, m_hat per capsule).
+Outputs: ``<arm>_desired_state`` (12: q_d, v_d in rad, rad/s) per arm; ``diagnostics``
+(K + 3R: manipulability per arm, then heading error (deg), force error (N) and field magnitude
+(T) at each capsule).
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem
+
+from ..models.allocation import PermanentMagnetAllocator
+
+
+class ArmMagnetKinematics:
+    """Magnet poses and Jacobians of arm-held magnets as a function of the stacked arm joints."""
+
+    def __init__(self, plant, arms, moments):
+        self.plant = plant
+        self.arms = list(arms)
+        self.moments = np.asarray(moments, float)  # |m| per arm (moment along magnet frame z)
+        self.context = plant.CreateDefaultContext()
+        self.columns = np.array([j.velocity_start() for a in self.arms for j in a.joints])
+
+    def __call__(self, q):
+        q = np.asarray(q, float)
+        for k, a in enumerate(self.arms):
+            a.set_positions(self.context, q[6 * k:6 * k + 6])
+        K = len(self.arms)
+        p = np.empty((K, 3))
+        m = np.empty((K, 3))
+        J = np.empty((K, 6, 6 * K))
+        W = self.plant.world_frame()
+        for k, a in enumerate(self.arms):
+            X = self.plant.EvalBodyPoseInWorld(self.context, a.magnet_body)
+            p[k] = X.translation()
+            m[k] = self.moments[k] * X.rotation().matrix()[:, 2]
+            Jk = self.plant.CalcJacobianSpatialVelocity(self.context, JacobianWrtVariable.kV,
+                                                        a.magnet_body.body_frame(), np.zeros(3), W, W)
+            J[k] = Jk[:, self.columns]
+        return p, m, J
+
+
+@dataclass
+class _AllocState:
+    q_prev: np.ndarray
+    q_cmd: np.ndarray
+    t0: float
+    diagnostics: np.ndarray
+
+
+class PermanentMagnetAllocation(LeafSystem):
+    def __init__(self, kinematics: ArmMagnetKinematics, allocator: PermanentMagnetAllocator, robot_moments,
+                 q0, *, period: float, offset: float, events=None):
+        super().__init__()
+        self.kin = kinematics
+        self.allocator = allocator
+        self._moments = np.asarray(robot_moments, float)  # |m| per capsule
+        self._period = float(period)
+        self._events = events
+        K = len(kinematics.arms)
+        R = len(self._moments)
+        self._K, self._R = K, R
+        self._targets = self.DeclareVectorInputPort("targets", 6 * R)
+        self._poses = self.DeclareVectorInputPort("poses", 6 * R)
+        q0 = np.asarray(q0, float)
+        init = _AllocState(q0.copy(), q0.copy(), 0.0, np.zeros(K + 3 * R))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(init))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, offset, self._update)
+        for k, a in enumerate(kinematics.arms):
+            self.DeclareVectorOutputPort(f"{a.name}_desired_state", 12,
+                                         lambda c, o, k=k: o.SetFromVector(self._desired(c, k)),
+                                         prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("diagnostics", K + 3 * R,
+                                     lambda c, o: o.SetFromVector(c.get_abstract_state(self._state).get_value().diagnostics),
+                                     prerequisites_of_calc={self.all_state_ticket()})
+
+    def _desired(self, context, k):
+        s = context.get_abstract_state(self._state).get_value()
+        w = np.clip((context.get_time() - s.t0) / self._period, 0.0, 1.0)
+        dq = s.q_cmd - s.q_prev
+        q = s.q_prev + w * dq
+        v = dq / self._period if w < 1.0 else np.zeros_like(dq)
+        return np.concatenate([q[6 * k:6 * k + 6], v[6 * k:6 * k + 6]])
+
+    def _update(self, context, state):
+        s = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        targets = self._targets.Eval(context).reshape(self._R, 6)
+        poses = self._poses.Eval(context).reshape(self._R, 6)
+        q = s.q_cmd
+        p_a, m_a, J = self.kin(q)
+        res = self.allocator.step(q, p_a, m_a, J, poses[:, :3], poses[:, 3:] * self._moments[:, None],
+                                  targets, self._period)
+        t = context.get_time()
+        if self._events is not None:
+            for k in np.flatnonzero(res.arm_singular):
+                arm = self.kin.arms[k].name
+                self._events.add(t, "singularity",
+                                 f"arm '{arm}' near a singular configuration: manipulability "
+                                 f"{res.manipulability[k]:.3g} < {self.allocator.manipulability_threshold:.3g}",
+                                 once_key=f"sing:{arm}:{int(t)}")
+            for j in res.joint_limits_hit:
+                self._events.add(t, "joint_limit", f"allocation clipped joint {j} at its limit",
+                                 once_key=f"jl:{j}:{int(t)}")
+        diag = np.concatenate([res.manipulability,
+                               np.degrees(res.heading_error) if res.heading_error is not None else np.zeros(self._R),
+                               res.force_error if res.force_error is not None else np.zeros(self._R),
+                               [np.linalg.norm(b) for b in self._fields(p_a, m_a, poses[:, :3])]])
+        s.q_prev = self._desired_all(context, s)
+        s.q_cmd = res.q_new
+        s.t0 = t
+        s.diagnostics = diag
+        state.get_mutable_abstract_state(self._state).set_value(s)
+
+    def _desired_all(self, context, s):
+        w = np.clip((context.get_time() - s.t0) / self._period, 0.0, 1.0)
+        return s.q_prev + w * (s.q_cmd - s.q_prev)
+
+    @staticmethod
+    def _fields(p_a, m_a, points):
+        from ..models.dipole import dipole_field
+        B = np.zeros((len(points), 3))
+        for p, m in zip(p_a, m_a):
+            B += dipole_field(m, p, points)
+        return B

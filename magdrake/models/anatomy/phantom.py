@@ -115,7 +115,7 @@ def mesh_channel_plate(
     hw = 0.5 * channel_width
     y0, y1 = -0.5 * width, 0.5 * width
     # --- channel outline by marching squares on a fine grid, projected on sdf = 0
-    hg = min(1e-4, boundary_spacing / 5)
+    hg = min(2.5e-4, boundary_spacing / 4)  # outline points are Newton-projected afterwards
     xs = np.linspace(0.0, length, int(round(length / hg)) + 1)
     ys = np.linspace(y0, y1, int(round(width / hg)) + 1)
     X, Y = np.meshgrid(xs, ys, indexing="ij")

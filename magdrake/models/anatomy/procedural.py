@@ -166,7 +166,7 @@ class StomachParams:
     wall_thickness: float = 0.004
     blend: float = 0.012
     grid_spacing: float = 0.001
-    edge_length: float = 0.0045
+    edge_length: float = 0.0040
     wall_layers: int = 2
 
 
@@ -530,7 +530,7 @@ def _bronchial_tree_spec(p: BronchialTreeParams) -> _Spec:
             v = pts[-1] - pts[0]
             defl = float(np.degrees(np.arccos(np.clip(_unit(v) @ axis, -1, 1))))
             targets[tgt] = (pos, bi, defl)
-    return _Spec(tubes, openings, obranch, targets, entries)
+    return _Spec(tubes, openings, obranch, dict(sorted(targets.items())), entries)
 
 
 # ----------------------------------------------------------------------------- stomach

@@ -395,17 +395,13 @@ def _params_dict(p) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(p)))
 
 
-def _branches_from_tubes(tubes: list[TubeBranch], ds: float = 0.001) -> list[Branch]:
+def _branches_from_tubes(tubes: list[TubeBranch]) -> list[Branch]:
     out = []
     for i, t in enumerate(tubes):
         out.append(Branch(i, t.name, t.parent, t.parent_index, t.generation, t.points, t.radii))
     for b in out:
         b.children = tuple(c.id for c in out if c.parent == b.id)
     return out
-
-
-def _attach(parent: TubeBranch, s_index: int) -> np.ndarray:
-    return parent.points[s_index]
 
 
 # ----------------------------------------------------------------------------- aortic arch

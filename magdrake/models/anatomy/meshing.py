@@ -2,13 +2,15 @@
 
 Pipeline for tubular anatomies (see docs/anatomies.md for the rationale):
 
-1. the closed-lumen field ``F = max(smooth-union of round cones, -cut cylinders)``
-   is sampled on a regular grid (spacing ``h``) and its zero level set is
-   extracted with marching cubes (Lewiner et al. 2003, scikit-image);
-2. the surface is cleaned (trimesh) and decimated with quadric error metrics
-   (Garland & Heckbert 1997; ``fast_simplification``) to a face budget;
-3. the flat caps that close the openings are removed, leaving the *lumen
-   surface* with one boundary loop per opening (normals point into the lumen);
+1. the open-lumen field (smooth union of round cones, each open branch extended
+   straight past its opening) is sampled on a regular grid (spacing ``h``) and
+   its zero level set extracted with marching cubes (Lewiner et al. 2003,
+   scikit-image);
+2. the surface is remeshed isotropically to a target edge length (Botsch &
+   Kobbelt 2004, ``gpytoolbox.remesh_botsch``);
+3. it is cut by each opening plane and remeshed with the cut boundary fixed,
+   leaving the *lumen surface* with one boundary loop per opening (normals
+   point into the lumen);
 4. the tissue wall is the lumen surface extruded by ``thickness`` along smoothed
    field gradients in ``K`` layers (prisms), each prism split into three
    tetrahedra with the minimum-global-index diagonal rule, which makes the

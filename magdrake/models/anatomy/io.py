@@ -183,6 +183,7 @@ def load_surface(
     """
     import trimesh
 
+    _to_metres(np.zeros((1, 3)), scale, unit, pose)  # validate the arguments before reading
     p = _check_path(path, SURFACE_EXTENSIONS, "surface")
     if p.suffix.lower() == ".obj":
         _check_obj_triangles(p)
@@ -477,6 +478,7 @@ def load_volume(
     other volume element types (hexahedra, wedges, pyramids), degenerate (zero-volume) tets,
     absurd size (see :func:`load_surface`), no interior vertices when ``soft``.
     """
+    _to_metres(np.zeros((1, 3)), scale, unit, pose)  # validate the arguments before reading
     p = _check_path(path, VOLUME_EXTENSIONS, "volume")
     m = _read_meshio(p)
     blocks = []

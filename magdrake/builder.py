@@ -94,17 +94,18 @@ def _unit(v, what: str) -> np.ndarray:
     return v / n
 
 
-def _add_environment(plant, env: sc.EnvironmentConfig):
+def _add_environment(plant, env: sc.EnvironmentConfig) -> list:
+    """Add the anatomy; returns its collision geometry ids."""
     if env.anatomy == "none":
-        return
+        return []
     if env.anatomy == "floor":
-        # A 1 m x 1 m x 0.1 m slab whose top face is the z = 0 plane of environment.pose.
-        X = pose_to_transform(env.pose) @ RigidTransform([0.0, 0.0, -0.05])
+        # A 0.4 m x 0.4 m x 5 mm tissue plate whose top face is the z = 0 plane of environment.pose.
+        X = pose_to_transform(env.pose) @ RigidTransform([0.0, 0.0, -0.0025])
         props = contact_properties(env.contact_stiffness, env.hunt_crossley_dissipation, env.friction)
-        slab = Box(1.0, 1.0, 0.1)
-        plant.RegisterCollisionGeometry(plant.world_body(), X, slab, "floor", props)
+        slab = Box(0.4, 0.4, 0.005)
+        ids = [plant.RegisterCollisionGeometry(plant.world_body(), X, slab, "floor", props)]
         plant.RegisterVisualGeometry(plant.world_body(), X, slab, "floor_visual", np.array([0.8, 0.6, 0.6, 0.3]))
-        return
+        return ids
     raise BuildError(f"environment.anatomy: '{env.anatomy}' is not available yet "
                      "(supported: 'none', 'floor')")
 
@@ -170,7 +171,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         builder)
     gravity = np.asarray(s.simulation.gravity, float)
     plant.mutable_gravity_field().set_gravity_vector(gravity)
-    _add_environment(plant, s.environment)
+    env_geometries = _add_environment(plant, s.environment)
 
     robots: dict[str, CapsuleHandle] = {}
     for r in s.robots:
@@ -189,6 +190,14 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             except ValueError as exc:
                 raise BuildError(f"actuators[{i}]: {exc}") from None
     plant.Finalize()
+    if arms and env_geometries:
+        # The arms work outside the body: they never touch the anatomy.
+        from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+        arm_geoms = [g for a in arms.values() for b in plant.GetBodyIndices(a.model_instance)
+                     for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))]
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeBetween(GeometrySet(arm_geoms), GeometrySet(env_geometries)))
 
     # Field sources.
     bindings: list[SourceBinding] = []
@@ -266,7 +275,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         ctrl = builder.AddSystem(CapsulePositionController(
             controlled, [h.config.mass for h in ctrl_caps], buoy, gravity, kp=np.asarray(c.kp), ki=np.asarray(c.ki),
             kd=np.asarray(c.kd), period=period, max_force=c.max_force, feedforward=c.gravity_feedforward,
-            orientation=c.orientation))
+            orientation=c.orientation, force_offset=c.force_offset))
         ctrl.set_name("capsule_controller")
         ctrl_poses = builder.AddSystem(_RP(ctrl_caps))
         ctrl_poses.set_name("controlled_robot_poses")
@@ -290,7 +299,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
                 joint_upper=np.tile(UR5_POSITION_UPPER, K), max_joint_speed=c.max_joint_speed,
                 damping_max=c.damping, manipulability_threshold=c.manipulability_threshold,
                 force_ref=max(c.max_force * 0.1, 1e-6),
-                arm_joints=[list(range(6 * k, 6 * k + 6)) for k in range(K)])
+                arm_joints=[list(range(6 * k, 6 * k + 6)) for k in range(K)],
+                posture=np.concatenate([arm_q0[n] for n in arms]), posture_gain=c.posture_gain)
             # Initial allocation: the arms start where the initial targets are met (bounded solve).
             q_init = np.concatenate([arm_q0[n] for n in arms])
             p0 = np.array([pose_to_transform(h.config.initial_pose).translation() for h in ctrl_caps])
@@ -299,7 +309,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             for n, h, b in zip(controlled, ctrl_caps, buoy):
                 _, _, hd = trajectories[n].evaluate(0.0)
                 up = -gravity / np.linalg.norm(gravity) if np.linalg.norm(gravity) > 0 else np.array([0, 0, 1.0])
-                ff = (h.config.mass * np.linalg.norm(gravity) - b) * up if c.gravity_feedforward else np.zeros(3)
+                ff = ((h.config.mass * np.linalg.norm(gravity) - b) * up if c.gravity_feedforward
+                      else np.zeros(3)) + np.asarray(c.force_offset, float)
                 t0.append(np.concatenate([hd if first_rows == "bhat" else np.zeros(3), ff]))
             sol = allocator.solve(q_init, kin, p0, m0, np.array(t0), dt=1.0, max_iterations=200)
             if not sol.converged:

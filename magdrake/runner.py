@@ -155,7 +155,7 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             if progress is not None:
                 progress(root.get_time(), duration, time.perf_counter() - wall0)
         if status == "ok":
-            sim.logger.write_row(root)  # final row at the end time
+            sim.logger.write_row(sim.logger.GetMyContextFromRoot(root))  # final row at the end time
         metrics["status"], metrics["message"] = status, message
         metrics["sim_time_s"] = root.get_time()
         sim_wall = time.perf_counter() - sim_wall0

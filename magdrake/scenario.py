@@ -53,7 +53,8 @@ class SimulationConfig:
 
 @dataclass
 class EnvironmentConfig:
-    anatomy: str = _f("none", "", "'none', 'floor', a bundled anatomy name or a mesh file path")
+    anatomy: str = _f("none", "", "'none', 'floor' (a plane: the z = 0 plane of pose, solid below; "
+                      "roll 180 deg makes a ceiling), a bundled anatomy name or a mesh file path")
     model: str = _f("rigid", "", "contact model of the anatomy", choices=["rigid", "soft"])
     pose: Pose = field(default_factory=Pose)
     scale: float = _f(1.0, "", "multiplies mesh coordinates (after unit conversion)", gt=0.0)
@@ -205,11 +206,15 @@ class ControllerConfig:
     kd: List[float] = _f([0.05, 0.05, 0.05], "N*s/m", "position PID derivative gain per axis", length=3, min=0.0)
     max_force: float = _f(0.5, "N", "clamp of the desired force norm", gt=0.0)
     gravity_feedforward: bool = _f(True, "", "add weight minus buoyancy to the desired force")
+    force_offset: List[float] = _f([0.0, 0.0, 0.0], "N",
+                                   "constant force added to the desired force (e.g. a preload holding a capsule against a wall)",
+                                   length=3)
     orientation: str = _f("open_loop", "", "heading control", choices=["open_loop", "pid"])
     field_magnitude: float = _f(0.005, "T", "field magnitude requested from electromagnets (open-loop heading)", gt=0.0)
     damping: float = _f(0.05, "", "maximum damping of the damped least-squares arm allocation", min=0.0)
     max_joint_speed: float = _f(1.0, "rad/s", "joint increment limit of the allocation per second", gt=0.0)
     manipulability_threshold: float = _f(1e-3, "m^3", "arm manipulability below which a singularity event is raised", min=0.0)
+    posture_gain: float = _f(0.0, "", "per-step pull of the arms towards their initial joints in the task null space", min=0.0, max=1.0)
     allocation_iterations: int = _f(1, "", "allocation iterations per control step", min=1, max=50)
     rolling_frequency: float = _f(1.0, "Hz", "rotating-field frequency (rolling kind)", gt=0.0)
 

@@ -415,6 +415,10 @@ class PermanentMagnetAllocator:
     arm_joints : optional list (per magnet) of joint indices of its arm, for the manipulability;
         default: all joints for one magnet, else the non-zero columns of each magnet's Jacobian
         (a revolute or prismatic joint's column never vanishes on its own arm).
+    posture, posture_gain : redundancy resolution. With a posture q_h (n_q,), each step adds the
+        null-space motion (I - J^+ J) k (q_h - q), k = posture_gain per step, which pulls the
+        arms towards q_h without disturbing the magnetic task to first order (keeps several arms
+        spread apart and away from joint limits).
     """
 
     def __init__(self, mode: str = "bhat_force", joint_lower=None, joint_upper=None, max_joint_speed=1.0,
@@ -422,8 +426,13 @@ class PermanentMagnetAllocator:
                  manipulability_threshold: float = 1e-3, heading_weight: float = 1.0,
                  field_ref: float = FIELD_REF, gradient_ref: float = GRADIENT_REF,
                  torque_ref: Optional[float] = None, force_ref: Optional[float] = None,
-                 tolerance: float = 0.01, arm_joints: Optional[Sequence[Sequence[int]]] = None):
+                 tolerance: float = 0.01, arm_joints: Optional[Sequence[Sequence[int]]] = None,
+                 posture=None, posture_gain: float = 0.0):
         self.mode = mode
+        self.posture = None if posture is None else np.asarray(posture, dtype=float)
+        if not (np.isfinite(posture_gain) and 0.0 <= posture_gain <= 1.0):
+            raise ValueError(f"posture_gain must be in [0, 1], got {posture_gain}")
+        self.posture_gain = float(posture_gain)
         self.blocks = _parse_mode(mode, ("bhat", "field", "torque", "force"))
         if "bhat" in self.blocks and "field" in self.blocks:
             raise ValueError("mode must not contain both 'bhat' and 'field'")
@@ -662,6 +671,10 @@ class PermanentMagnetAllocator:
             fixed = ~free
             e_res = ew - Jw[:, fixed] @ dq[fixed]
             dqf, lam2, _ = self._damped_solve(Jw[:, free], e_res, min(task_dof, int(free.sum())))
+            if self.posture is not None and self.posture_gain > 0 and dqf.size:
+                Jf = Jw[:, free]
+                N = np.eye(Jf.shape[1]) - np.linalg.pinv(Jf, rcond=1e-9) @ Jf
+                dqf = dqf + N @ (self.posture_gain * (self.posture - q)[free])
             big = np.max(np.abs(dqf) / dmax[free]) if dqf.size else 0.0
             scale = 1.0 / big if big > 1.0 else 1.0
             dq[free] = dqf * scale

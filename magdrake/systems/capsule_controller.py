@@ -3,7 +3,8 @@
 For each capsule k, at the control rate:
 
     f*_k = k_p e + k_i int e dt + k_d de/dt + f_ff,   e = p*_k - p_k          (eq. 26)
-    f_ff = (m_k |g| - b_k) e_up       (weight minus buoyancy, when enabled)
+    f_ff = (m_k |g| - b_k) e_up + f_0 (weight minus buoyancy, when enabled, plus a constant
+                                      offset f_0, e.g. a preload against a wall)
 
 and the orientation target is either open loop, b_hat* = heading*_k (eq. 25), or closed loop,
 tau* = PID(angle(m, m*) unit(m x m*)) (eq. 31).  The output stacks per capsule
@@ -38,14 +39,15 @@ class _State:
 class CapsulePositionController(LeafSystem):
     def __init__(self, names, masses, buoyancies, gravity, *, kp, ki, kd, period: float,
                  max_force: float, feedforward: bool = True, orientation: str = "open_loop",
-                 orientation_gains=(1e-4, 0.0, 1e-6)):
+                 orientation_gains=(1e-4, 0.0, 1e-6), force_offset=(0.0, 0.0, 0.0)):
         super().__init__()
         self.names = list(names)
         R = len(self.names)
         g = np.asarray(gravity, float)
         gn = np.linalg.norm(g)
         up = -g / gn if gn > 0 else np.array([0.0, 0.0, 1.0])
-        self._ff = [((m * gn - b) * up if feedforward else np.zeros(3)) for m, b in zip(masses, buoyancies)]
+        offset = np.asarray(force_offset, float)
+        self._ff = [((m * gn - b) * up if feedforward else np.zeros(3)) + offset for m, b in zip(masses, buoyancies)]
         self._period = float(period)
         self._orientation = orientation
         self._desired = [self.DeclareVectorInputPort(f"desired_{n}", 9) for n in self.names]

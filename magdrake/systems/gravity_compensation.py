@@ -20,11 +20,16 @@ class ArmGravityCompensation(LeafSystem):
         self._plant = plant
         self._arms = list(arms)
         self._context = plant.CreateDefaultContext()
+        self._memo = None
         self._inputs = [self.DeclareVectorInputPort(f"{a.name}_state", 12) for a in self._arms]
         for k, a in enumerate(self._arms):
             self.DeclareVectorOutputPort(f"{a.name}_feedforward", 6, lambda c, o, k=k: o.SetFromVector(self._calc(c, k)))
 
     def _calc(self, context, k):
-        for a, port in zip(self._arms, self._inputs):
-            a.set_positions(self._context, port.Eval(context)[:6])
-        return self._arms[k].gravity_feedforward(self._context)
+        q = np.concatenate([port.Eval(context)[:6] for port in self._inputs])
+        key = q.tobytes()
+        if self._memo is None or self._memo[0] != key:  # one evaluation for all arms per state
+            for j, a in enumerate(self._arms):
+                a.set_positions(self._context, q[6 * j:6 * j + 6])
+            self._memo = (key, [a.gravity_feedforward(self._context) for a in self._arms])
+        return self._memo[1][k]

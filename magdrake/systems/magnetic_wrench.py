@@ -58,6 +58,15 @@ class SourceBinding:
     X_BS: RigidTransform = field(default_factory=RigidTransform)
 
 
+def _cross(a, b):
+    """Row-wise cross product of (M, 3) arrays (numpy's cross is slow for small arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 class MagneticWrench(LeafSystem):
     def __init__(self, magnets: Sequence[RobotMagnet], sources: Sequence[SourceBinding]):
         super().__init__()
@@ -142,7 +151,7 @@ class MagneticWrench(LeafSystem):
                 parts.append((b, g))
             else:
                 parts.append((np.zeros((0, 3)), np.zeros((0, 3, 3))))
-        tau = np.cross(m, B)
+        tau = _cross(m, B)
         f = np.einsum("kij,ki->kj", G, m)
         return dict(p=p, m=m, B=B, G=G, f=f, tau=tau, source_positions=src_poses, parts=parts)
 
@@ -161,9 +170,9 @@ class MagneticWrench(LeafSystem):
                 continue
             # The field of this source alone determines its share of the reaction.
             f_k = np.einsum("kij,ki->kj", g, r["m"])
-            t_k = np.cross(r["m"], b)
+            t_k = _cross(r["m"], b)
             f_total = -f_k.sum(axis=0)
-            t_total = -(t_k + np.cross(r["p"] - p_s, f_k)).sum(axis=0)
+            t_total = -(t_k + _cross(r["p"] - p_s, f_k)).sum(axis=0)
             F = ExternallyAppliedSpatialForce()
             F.body_index = sb.body_index
             F.p_BoBq_B = sb.X_BS.translation()

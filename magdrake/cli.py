@@ -3,6 +3,9 @@
   magdrake list                               bundled scenarios, one line each
   magdrake check SCENARIO [--set k=v ...]     validate without running
   magdrake run [SCENARIO] [--out DIR] [--set k=v ...] [--duration S] [--meshcat]
+  magdrake anatomy inspect FILE [--scale S] [--unit mm]
+  magdrake anatomy centerline FILE [--scale S] [--unit mm] --out FILE.csv
+  magdrake anatomy generate NAME|all --out DIR
 
 SCENARIO is a bundled name or a path to a YAML file; ``run`` without one uses the bundled
 default.  User errors end with a one-paragraph message and exit code 2, never a traceback;
@@ -93,6 +96,30 @@ def _cmd_run(args) -> int:
     return 0 if m["status"] == "ok" else 1
 
 
+def _cmd_anatomy(args) -> int:
+    if args.anatomy_command == "inspect":
+        from .models.anatomy.inspect import inspect_file
+
+        print(inspect_file(args.file, scale=args.scale, unit=args.unit))
+        return 0
+    if args.anatomy_command == "centerline":
+        from .models.anatomy.centerline_extraction import centerline_file
+
+        graph = centerline_file(args.file, args.out, scale=args.scale, unit=args.unit)
+        print(graph.summary() if hasattr(graph, "summary") else f"wrote {args.out}")
+        print(f"centerline written to {args.out} (x_m, y_m, z_m, radius_m, branch_id)")
+        return 0
+    from .models.anatomy.procedural import ANATOMY_NAMES, generate_and_write
+
+    names = list(ANATOMY_NAMES) if args.name == "all" else [args.name]
+    for name in names:
+        if name not in ANATOMY_NAMES:
+            raise ValueError(f"unknown anatomy '{name}': expected one of {', '.join(ANATOMY_NAMES)} or 'all'")
+        files = generate_and_write(name, args.out)
+        print(f"{name}: " + ", ".join(str(f) for f in files.values()))
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="magdrake", description="Simulate magnetically navigated medical robots.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -112,6 +139,22 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     r.set_defaults(func=_cmd_run)
+
+    a = sub.add_parser("anatomy", help="inspect, extract centerlines of, or generate anatomies")
+    asub = a.add_subparsers(dest="anatomy_command", required=True)
+    ai = asub.add_parser("inspect", help="print the mesh report of a surface or volume mesh")
+    ai.add_argument("file")
+    ai.add_argument("--scale", type=float, default=1.0, help="multiplies coordinates (after --unit)")
+    ai.add_argument("--unit", choices=["m", "cm", "mm"], help="length unit of the file")
+    ac = asub.add_parser("centerline", help="extract the centerline of a tubular surface mesh to CSV")
+    ac.add_argument("file")
+    ac.add_argument("--scale", type=float, default=1.0, help="multiplies coordinates (after --unit)")
+    ac.add_argument("--unit", choices=["m", "cm", "mm"], help="length unit of the file")
+    ac.add_argument("--out", required=True, help="CSV to write (x_m, y_m, z_m, radius_m, branch_id)")
+    ag = asub.add_parser("generate", help="regenerate a procedural anatomy (or 'all')")
+    ag.add_argument("name")
+    ag.add_argument("--out", required=True, help="folder to write the files to")
+    a.set_defaults(func=_cmd_anatomy)
     return p
 
 
@@ -122,7 +165,7 @@ def main(argv=None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, BuildError) as exc:
+    except (ScenarioError, BuildError, ValueError, FileNotFoundError) as exc:
         print(f"magdrake: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,46 +1,53 @@
 """Centerline extraction for tubular anatomy meshes (vessels, airways, GI tract).
 
-Method (voxel medial axis; compare Lee, Kashyap & Chu 1994 for the 3-D thinning and VMTK's
-Voronoi-based centerlines for the goal):
+Pipeline (voxel lumen -> medial tree -> graph -> exact-distance refinement):
 
 1. **Lumen.** The lumen is the open region bounded by the lumen-facing surface. Three cases:
 
    * ``"capped"``: an open surface (boundary loops = vessel ends). Each loop is closed with a fan
-     of triangles around its centroid; the lumen is the inside of the capped surface.
+     of triangles around its centroid; the lumen is the inside of the capped surface (ray parity).
    * ``"inside"``: a closed surface that *is* the lumen boundary (e.g. a capped vessel).
    * ``"cavity"``: a closed thick wall (inner and outer surface joined by a rim at each open
-     end, e.g. the shared ``arc.stl``). The wall solid W is voxelised (inside test by ray parity
-     plus every voxel the surface touches, so thin walls stay leak-tight). The free space
-     F = not W is one connected region: the lumen joins the exterior through the openings, so a
-     flood fill cannot separate them. What separates them is *enclosure*: from a lumen voxel
-     almost every straight ray hits the wall (only rays leaving along the vessel axis escape),
-     while from an exterior voxel a large fraction of directions reaches the grid border. For
-     each free voxel the number of the 26 lattice directions that escape is counted (exact
-     directional sweeps, O(26 N)); the lumen core is the largest 6-connected component of
-     {F, escapes <= 4}; it is then grown within {F, escapes <= 9} (at most a hemisphere of
-     directions, which holds inside a tube up to its end plane but not outside it), which
-     restores the vessel ends. Deep exterior pockets (the concave side of the arch, the crotch
-     between branches) are enclosed too, but they are separated from the lumen by the wall and
-     are discarded as smaller components.
+     end, e.g. the shared ``arc.stl``). The wall solid W is voxelised (inside by ray parity plus
+     every voxel the surface touches, so thin walls stay leak-tight). The free space F = not W
+     is one connected region: the lumen joins the exterior through the openings, so a flood fill
+     cannot separate them. What separates them is *enclosure*: from a lumen voxel almost every
+     straight ray hits the wall (only rays leaving along the vessel axis escape), while from an
+     exterior voxel a large fraction of directions reaches the grid border. For each free voxel
+     the number of the 26 lattice directions that escape is counted (exact directional sweeps,
+     O(26 N)); the lumen core is the largest 6-connected component of {F, escapes <= 4}, grown
+     within {F, escapes <= 9} (at most about a hemisphere of directions, which holds inside a
+     tube up to its end plane but not outside it). Deep exterior pockets (the concave side of
+     an arch, the crotch between branches) are enclosed too, but the wall separates them from
+     the lumen and they are discarded as separate components. The lumen therefore stops short
+     of each opening by a fraction of its radius.
 
    ``lumen="auto"`` picks ``capped`` for an open surface, ``inside`` for a closed surface of
-   genus 0 with one component, and ``cavity`` otherwise (genus >= 1 or nested shells).
+   genus 0 with one component, and ``cavity`` otherwise (genus >= 1 or nested shells). A closed
+   wall of genus 0 with a single opening (a cup) needs ``lumen="cavity"`` explicitly.
 
-2. **Resolution.** The voxel size is 1/8 of the smallest lumen diameter, estimated from the
-   opening diameters (open surfaces) or from the shape-diameter function (Shapira, Shamir &
-   Cohen-Or 2008: the distance a ray cast from a face centroid along the lumen-facing normal
-   travels to the opposite wall; 10th percentile), limited by a voxel budget (``max_voxels``).
+2. **Resolution.** The voxel size is 1/8 of the smallest lumen diameter, estimated as the minimum
+   of the opening diameters and of twice the 5th percentile of the shrinking-ball radii (largest
+   empty ball touching a vertex on its lumen side; Ma, Bae & Choi 2012), limited by a voxel
+   budget ``max_voxels`` (then the coarsening is reported in ``info["notes"]``).
 
-3. **Skeleton and graph.** The lumen voxels are thinned with 3-D ``skimage.morphology.skeletonize``
-   (Lee et al. 1994; topology preserving). Skeleton voxels with 26-neighbour count 1 are ends,
-   >= 3 junctions (adjacent junction voxels form one node); chains of count-2 voxels are branches.
-   Terminal branches shorter than ``spur_factor`` x the lumen radius at their junction are pruned
-   (iteratively), the largest connected part is kept, and each branch is smoothed with a
-   Gaussian of width ``smoothing_voxels`` voxels along its length (ends fixed) and resampled.
+3. **Medial tree.** TEASAR (Sato et al. 2000): from a root at a lumen end, paths of least cost
+   (length / D^2, D = voxel distance to the wall, which keeps paths on the distance ridge for
+   any vessel size) are traced to the farthest voxel not yet covered; voxels within 1.5 D + 2
+   voxels of each new path are covered; repeat until all are covered. (3-D thinning with
+   ``skimage.morphology.skeletonize`` was tried first and rejected: in scikit-image 0.26 it
+   deletes a straight digital cylinder of even cross-section entirely.) Tree voxels of degree
+   1 are ends, >= 3 junctions; terminal branches shorter than ``spur_factor`` x the junction
+   radius are pruned and degree-2 nodes merged.
 
-4. **Radius.** The radius at each point is its exact Euclidean distance to the mesh surface
-   (nearest point on a triangle, Ericson 2005 *Real-Time Collision Detection* 5.1.5), not the
-   voxel distance transform; for ``capped`` lumens the caps are excluded.
+4. **Refinement on the exact wall distance** D(p) (nearest point on a triangle, Ericson 2005,
+   *Real-Time Collision Detection* 5.1.5): end hooks towards a corner of the end section are
+   trimmed; junctions are moved to where the side branches' axes (lines fitted outside the
+   junction ball) meet the parent path; points are re-centred in their normal plane with the
+   symmetric-probe step 0.5 sum_i [D(p + delta n_i) - D(p - delta n_i)] n_i (exact for a tube,
+   where D = r - |offset|), never leaving the voxel lumen; Gaussian smoothing along each branch
+   with fixed ends; ``capped`` ends are extended to the centre of their opening. The radius of
+   each point is its exact D (for ``capped`` lumens the caps are not part of the wall).
 """
 
 from __future__ import annotations
@@ -243,32 +250,6 @@ def point_mesh_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndar
     return out
 
 
-def _ray_hit_distances(origins, dirs, vertices, faces, chunk_rows=2_000_000):
-    """Nearest positive hit distance of each ray with the mesh (Moller-Trumbore), inf if none."""
-    v = np.asarray(vertices, dtype=float)
-    f = np.asarray(faces, dtype=np.int64)
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    e1, e2 = b - a, c - a
-    out = np.full(len(origins), np.inf)
-    per = max(1, chunk_rows // max(len(f), 1))
-    for s in range(0, len(origins), per):
-        o = origins[s:s + per, None, :]
-        d = dirs[s:s + per, None, :]
-        pv = np.cross(d, e2[None])
-        det = np.einsum("rfk,fk->rf", pv, e1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / det
-            tv = o - a[None]
-            u = np.einsum("rfk,rfk->rf", tv, pv) * inv
-            qv = np.cross(tv, e1[None])
-            w = np.einsum("rfk,rfk->rf", d, qv) * inv
-            t = np.einsum("fk,rfk->rf", e2, qv) * inv
-        ok = (np.abs(det) > 1e-300) & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)
-        t = np.where(ok, t, np.inf)
-        out[s:s + per] = t.min(axis=1)
-    return out
-
-
 def _boundary_loops(faces):
     from .inspect import boundary_loops
 
@@ -352,9 +333,9 @@ def _inside_parity(vertices, faces, grid: _Grid) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         l1 = ((px - ax) * (cy - ay) - (cx - ax) * (py - ay)) / det
         l2 = ((bx - ax) * (py - ay) - (px - ax) * (by - ay)) / det
-    l0 = 1.0 - l1 - l2
-    ok = (np.abs(det) > 1e-14) & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
-    zc = l0 * az + l1 * bz + l2 * cz
+        l0 = 1.0 - l1 - l2
+        ok = (np.abs(det) > 1e-14) & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
+        zc = l0 * az + l1 * bz + l2 * cz
     k = np.clip(np.ceil(zc[ok]).astype(int), 0, nz)
     np.add.at(toggles, (ci[ok], cj[ok], k), 1)
     parity = np.cumsum(toggles, axis=2, dtype=np.int32)[:, :, :nz] % 2
@@ -430,21 +411,6 @@ def _choose_mode(closed, comps, genus, loops) -> str:
     if comps == 1 and genus == 0:
         return "inside"
     return "cavity"
-
-
-def _surface_samples(v, f, n, rng):
-    """Area-uniform random points on the surface -> (points, unit face normals, face size)."""
-    tri = v[f]
-    cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = np.linalg.norm(cr, axis=1)
-    good = area > 0
-    fi = rng.choice(np.nonzero(good)[0], n, p=area[good] / area[good].sum())
-    r1, r2 = rng.random(n), rng.random(n)
-    flip = r1 + r2 > 1
-    r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
-    pts = tri[fi, 0] + r1[:, None] * (tri[fi, 1] - tri[fi, 0]) + r2[:, None] * (tri[fi, 2] - tri[fi, 0])
-    size = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
-    return pts, cr[fi] / area[fi, None], size[fi]
 
 
 def _shrinking_ball_radius(samples, normals, query_idx, r_max, min_sep, n_iter=40, k=32):
@@ -814,7 +780,7 @@ class _Distance:
         return point_mesh_distance(pts, self.v, self.f)
 
 
-def _recenter(p, dist: _Distance, max_step, fixed, n_iter=3):
+def _recenter(p, dist: _Distance, max_step, fixed, n_iter=3, inside=None):
     """Move points within their normal plane towards the maximum of the wall distance D.
 
     For a tube D = r - |rho| (rho = offset from the axis), so with probes at +-delta along a
@@ -836,63 +802,131 @@ def _recenter(p, dist: _Distance, max_step, fixed, n_iter=3):
         norm = np.linalg.norm(step, axis=1, keepdims=True)
         step *= np.minimum(1.0, max_step / np.maximum(norm, 1e-300))
         step[fixed] = 0.0
+        if inside is not None:  # never step out of the lumen (e.g. through an open end)
+            step[~inside(p + step)] = 0.0
         p += step
     return p
 
 
-def _junction_from_lines(j_old, r_j, branch_pts, dist: _Distance):
-    """Bifurcation point as the least-squares meeting point of the incident branches' axes.
+def _nearest_on_polyline_to_line(c_pts, c0, d):
+    """Index of the polyline point closest to the line c0 + t d (|d| = 1)."""
+    w = c_pts - c0
+    perp = w - np.outer(w @ d, d)
+    return int(np.argmin(np.linalg.norm(perp, axis=1)))
 
-    Each incident branch (points ordered away from the junction) contributes the line fitted
-    (principal direction) to its points at distance r_j .. 3 r_j from the provisional junction,
-    i.e. outside the junction region where voxel paths are ill-defined. The point x minimising
-    sum_i |(I - d_i d_i^T)(x - c_i)|^2 is returned, or ``j_old`` if the lines are (nearly)
-    parallel or the point is implausible (outside the lumen, or farther than 3 r_j).
+
+def _relocate_junction(node, r_j, inc, dist: _Distance):
+    """Place a junction where the side branches' axes meet the parent vessel's path.
+
+    ``inc`` are the incident polylines oriented away from the junction (first point = node).
+    The parent is the pair of incident branches that continue each other best (most opposite
+    directions at 1.5 r_j); its voxel path through the junction is reliable, unlike the merge
+    point of the voxel tree, which is ill-defined where the wall distance is flat. Each other
+    (side) branch's axis is the line fitted to its points at r_j .. r_j + 3 r_side from the
+    node; the junction is the parent-path point nearest to that line (mean over side branches).
+    Returns (new node, i1, i2, m, cut radius) where the parent path is
+    C = [inc[i1] reversed, inc[i2][1:]] and C[m] is the new node; or None if not applicable.
     """
-    a_sum = np.zeros((3, 3))
-    b_sum = np.zeros(3)
-    n_lines = 0
-    for pts in branch_pts:
-        dd = np.linalg.norm(pts - j_old, axis=1)
-        sel = pts[(dd >= r_j) & (dd <= 3.0 * r_j)]
+    dirs = []
+    for pts in inc:
+        dd = np.linalg.norm(pts - node, axis=1)
+        far = np.nonzero(dd >= 1.5 * r_j)[0]
+        q = pts[far[0]] if len(far) else pts[-1]
+        v = q - node
+        n = np.linalg.norm(v)
+        dirs.append(v / n if n > 0 else np.zeros(3))
+    best = None
+    for i in range(len(inc)):
+        for k in range(i + 1, len(inc)):
+            dot = float(dirs[i] @ dirs[k])
+            if best is None or dot < best[0]:
+                best = (dot, i, k)
+    _, i1, i2 = best
+    c_pts = np.vstack([inc[i1][::-1], inc[i2][1:]])
+    c_node = len(inc[i1]) - 1
+    picks = []
+    for s_i, pts in enumerate(inc):
+        if s_i in (i1, i2):
+            continue
+        dd = np.linalg.norm(pts - node, axis=1)
+        beyond = pts[dd >= r_j]
+        if len(beyond) < 3:
+            continue
+        r_side = float(np.median(dist(beyond[: max(3, len(beyond) // 4)])))
+        sel = pts[(dd >= r_j) & (dd <= r_j + 3.0 * r_side)]
         if len(sel) < 3:
             continue
-        c = sel.mean(axis=0)
-        _, sv, vt = np.linalg.svd(sel - c, full_matrices=False)
-        if sv[0] <= 0:
-            continue
-        d = vt[0]
-        m = np.eye(3) - np.outer(d, d)
-        a_sum += m
-        b_sum += m @ c
-        n_lines += 1
-    if n_lines < 2:
-        return j_old
-    w = np.linalg.eigvalsh(a_sum)
-    if w[0] < 0.05 * n_lines:  # all lines nearly parallel: no well-defined meeting point
-        return j_old
-    x = np.linalg.solve(a_sum, b_sum)
-    if np.linalg.norm(x - j_old) > 3.0 * r_j or dist(x[None])[0] < 0.5 * r_j:
-        return j_old
-    return x
+        c0 = sel.mean(axis=0)
+        _, _, vt = np.linalg.svd(sel - c0, full_matrices=False)
+        m = _nearest_on_polyline_to_line(c_pts, c0, vt[0])
+        if np.linalg.norm(c_pts[m] - node) <= 3.0 * r_j:
+            picks.append(m)
+    m = int(round(np.mean(picks))) if picks else c_node
+    moved = float(np.linalg.norm(c_pts[m] - node))
+    r_new = float(dist(c_pts[m][None])[0])
+    return c_pts[m], i1, i2, m, c_pts, r_new + moved
 
 
-def _trim_tail(d: np.ndarray, pts: np.ndarray, factor: float = 0.75) -> int:
-    """Number of leading points (from an end) to drop: a tail reaching for a corner of the end
-    cross-section has a wall distance well below that of the branch behind it."""
+def _exact_escape_count(points, vertices, faces) -> np.ndarray:
+    """Number of the 26 lattice directions whose ray from each point misses every triangle
+    (Moller & Trumbore 1997 ray-triangle test)."""
+    d = np.array(_DIRS26, dtype=float)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    tri = np.asarray(vertices, dtype=float)[np.asarray(faces, dtype=np.int64)]
+    a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    pv = np.cross(d[:, None, :], e2[None])  # (26, F, 3)
+    det = np.einsum("rfk,fk->rf", pv, e1)
+    out = np.zeros(len(points), dtype=int)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        for i, p in enumerate(np.atleast_2d(points)):
+            tv = p - a
+            u = np.einsum("fk,rfk->rf", tv, pv) * inv
+            qv = np.cross(tv, e1)
+            v = (d @ qv.T) * inv
+            t = (qv * e2).sum(axis=1)[None] * inv
+            hit = (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+            out[i] = int((~hit.any(axis=1)).sum())
+    return out
+
+
+def _trim_open_end(pts: np.ndarray, vertices, faces, max_escape: int = 9) -> int:
+    """Leading points (from an end of a cavity lumen) that are no longer enclosed by the wall:
+    more than ``max_escape`` of 26 rays escape (beyond the end plane a point sees out through
+    more than a hemisphere). Only the first third of the branch is examined."""
+    m = max(1, len(pts) // 3)
+    k = 0
+    while k < m - 1 and _exact_escape_count(pts[k:k + 1], vertices, faces)[0] > max_escape:
+        k += 1
+    return k
+
+
+def _trim_tail(d: np.ndarray, pts: np.ndarray, h: float, factor: float = 0.7,
+               max_len: float = 3.0) -> int:
+    """Number of leading points (from an end) to drop.
+
+    The farthest-voxel targets of the medial tree usually lie in a corner of the end section,
+    so a terminal path ends with a hook from the wall to the axis, along which the wall distance
+    D rises from ~0 to the end radius and then levels off. The end radius r_ref is D at the
+    first point where D grows by less than 15 % over the next two radii (at least three voxels
+    ``h``) of length; the points
+    before the first one with D >= ``factor`` r_ref are dropped. Nothing is dropped if no such
+    plateau is found within ``max_len`` r_ref of the end.
+    """
     n = len(pts)
     if n < 4:
         return 0
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    k = 0
-    while k < n - 3:
-        window = (s > s[k]) & (s <= s[k] + 2.0 * max(np.median(d), d[k]))
-        ref = d[window].max() if window.any() else d[k]
-        if d[k] >= factor * ref:
-            break
-        k += 1
-    return k
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    for k in range(n - 2):
+        ahead = (s > s[k]) & (s <= s[k] + max(2.0 * d[k], 3.0 * h))
+        if not ahead.any():
+            ahead = np.arange(n) == k + 1
+        if d[ahead].max() <= 1.15 * d[k]:
+            r_ref = d[k]
+            if s[k] > max_len * r_ref:
+                return 0
+            return int(np.argmax(d[: k + 1] >= factor * r_ref))
+    return 0
 
 
 def extract_centerline(
@@ -951,57 +985,65 @@ def extract_centerline(
     v = np.asarray(mesh.vertices, dtype=float)
     f = np.asarray(mesh.faces, dtype=np.int64)
     dist = _Distance(v, f)
-    # junctions: meeting point of the incident branch axes (the voxel-tree merge point is
-    # ill-defined inside the junction region, where the wall distance is nearly flat)
+
+    def in_lumen(pts):
+        idx = np.rint((pts - grid.origin) / h).astype(int)
+        ok = np.all((idx >= 0) & (idx < np.array(mask.shape)), axis=1)
+        out = np.zeros(len(pts), dtype=bool)
+        out[ok] = mask[tuple(idx[ok].T)]
+        return out
+
+    # junctions: where the side branches' axes meet the parent path (see _relocate_junction)
+    poly = [pos_of_path(path) for _, _, path in edge_list]
+    ends_of = [(a, b) for a, b, _ in edge_list]
     node_r = dist(nodes)
     cut_r = node_r.copy()
     for j in np.nonzero(deg >= 3)[0]:
-        inc = []
-        for a, b, path in edge_list:
-            if a == j:
-                inc.append(pos_of_path(path))
-            if b == j:
-                inc.append(pos_of_path(path)[::-1])
-        new_pos = _junction_from_lines(nodes[j], node_r[j], inc, dist)
-        moved = float(np.linalg.norm(new_pos - nodes[j]))
-        nodes[j] = new_pos
-        node_r[j] = dist(new_pos[None])[0]
-        cut_r[j] = node_r[j] + moved
+        inc_k = [(k, ab[0] == j) for k, ab in enumerate(ends_of) if j in ab]
+        if len(inc_k) < 3 or any(ends_of[k][0] == ends_of[k][1] for k, _ in inc_k):
+            continue
+        inc = [poly[k] if first else poly[k][::-1] for k, first in inc_k]
+        new_node, i1, i2, m, c_pts, cut = _relocate_junction(nodes[j], node_r[j], inc, dist)
+        out = {i1: c_pts[m::-1], i2: c_pts[m:]}
+        for s_i, pts in enumerate(inc):
+            if s_i in out:
+                continue
+            far = np.nonzero(np.linalg.norm(pts - new_node, axis=1) > cut)[0]
+            rest = pts[far[0]:] if len(far) else pts[-1:]
+            out[s_i] = np.vstack([new_node[None], rest])
+        for s_i, (k, first) in enumerate(inc_k):
+            poly[k] = out[s_i] if first else out[s_i][::-1]
+        nodes[j] = new_node
+        node_r[j] = float(dist(new_node[None])[0])
+        cut_r[j] = cut
 
     openings = np.zeros((0, 3))
     if mode == "capped":
         openings = np.array([v[lp].mean(axis=0) for lp in _mesh_topology(v, f)[3]]).reshape(-1, 3)
     spacing = h if spacing is None else float(spacing)
     branches, bnodes = [], []
-    for a, b, path in edge_list:
-        pts = pos_of_path(path)
+    for (a, b), pts in zip(ends_of, poly):
         d = dist(pts)
         lo, hi = 0, len(pts)
         if deg[a] == 1:
-            lo = _trim_tail(d, pts)
+            lo = _trim_tail(d, pts, h)
         if deg[b] == 1:
-            hi = len(pts) - _trim_tail(d[::-1], pts[::-1])
-        # near a junction, replace the voxel path inside the junction ball by a straight join
-        if deg[a] >= 3:
-            near = np.nonzero(np.linalg.norm(pts - nodes[a], axis=1) <= cut_r[a])[0]
-            lo = max(lo, int(near.max()) + 1 if len(near) else lo)
-        if deg[b] >= 3:
-            near = np.nonzero(np.linalg.norm(pts - nodes[b], axis=1) <= cut_r[b])[0]
-            hi = min(hi, int(near.min()) if len(near) else hi)
+            hi = len(pts) - _trim_tail(d[::-1], pts[::-1], h)
         lo = min(lo, len(pts) - 1)
         hi = max(hi, lo + 1)
-        core = pts[lo:hi]
-        pts = np.vstack([nodes[a][None] if deg[a] >= 3 else core[:1], core,
-                         nodes[b][None] if deg[b] >= 3 else core[-1:]])
+        pts = pts[lo:hi]
+        if deg[a] >= 3:
+            pts[0] = nodes[a]
+        if deg[b] >= 3:
+            pts[-1] = nodes[b]
         pts = pts[np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-12])]
         pts = _gaussian_smooth_polyline(pts, smoothing_voxels)
         pts = _resample_polyline(pts, min(spacing, h))
         fixed = np.zeros(len(pts), dtype=bool)
-        for node, is_first in ((a, True), (b, False)):
-            if deg[node] >= 3:
-                near = np.linalg.norm(pts - nodes[node], axis=1) < 1.5 * node_r[node]
-                fixed |= near
-        pts = _recenter(pts, dist, max_step=h, fixed=fixed)
+        for node in (a, b):
+            if deg[node] >= 3:  # the junction region has no single axis to centre on
+                fixed |= np.linalg.norm(pts - nodes[node], axis=1) < node_r[node]
+        pts = _recenter(pts, dist, max_step=h, fixed=fixed, inside=in_lumen)
         pts = _gaussian_smooth_polyline(pts, 1.0)
         for node, is_first in ((a, True), (b, False)):
             if deg[node] != 1 or len(openings) == 0:
@@ -1013,6 +1055,12 @@ def extract_centerline(
             if dd[j] <= 4.0 * max(r_end, h) + 2 * h:
                 pts = np.vstack([openings[j], pts]) if is_first else np.vstack([pts, openings[j]])
         pts = _resample_polyline(pts, spacing)
+        if mode == "cavity":  # the voxel lumen may overshoot an opening by a voxel or so
+            if deg[a] == 1 and len(pts) > 3:
+                pts = pts[_trim_open_end(pts, v, f):]
+            if deg[b] == 1 and len(pts) > 3:
+                k = _trim_open_end(pts[::-1], v, f)
+                pts = pts[: len(pts) - k]
         for node, idx in ((a, 0), (b, -1)):
             if deg[node] == 1:
                 nodes[node] = pts[idx]

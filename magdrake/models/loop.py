@@ -69,9 +69,23 @@ def _series_coefficients(n):
 _H0, _H1, _H2 = _series_coefficients(_N_SERIES)
 
 
-def _horner(rev_coef, w):
-    out = np.full_like(w, rev_coef[0])
-    for c in rev_coef[1:]:
+# Smallest series length n (4..36) whose truncation error bound (n + 2)^2 w^n stays below 1e-17
+# for w <= _W_LIMITS[n]: points close to the loop axis (w small) need only a few terms.
+_N_MIN = 4
+_W_LIMITS = np.array([(1e-17 / (n + 2) ** 2) ** (1.0 / n) if n > 0 else 0.0 for n in range(_N_SERIES + 1)])
+
+
+def _series_terms(w_max: float) -> int:
+    n = int(np.searchsorted(_W_LIMITS[_N_MIN:], w_max)) + _N_MIN
+    return min(n, _N_SERIES)
+
+
+def _horner(rev_coef, w, n=None):
+    """Polynomial with coefficients ``rev_coef`` (highest order first), truncated to its n
+    lowest orders (all by default)."""
+    coef = rev_coef if n is None else rev_coef[len(rev_coef) - n:]
+    out = np.full_like(w, coef[0])
+    for c in coef[1:]:
         out *= w
         out += c
     return out
@@ -86,9 +100,10 @@ def _hypergeometric(t, tc):
     small = w <= _W_SERIES
     if np.any(small):
         ws = w[small]
-        H[small] = _horner(_H0, ws)
-        H1[small] = _horner(_H1, ws)
-        H2[small] = _horner(_H2, ws)
+        n = _series_terms(float(ws.max()))
+        H[small] = _horner(_H0, ws, n)
+        H1[small] = _horner(_H1, ws, n)
+        H2[small] = _horner(_H2, ws, n)
     big = ~small
     if np.any(big):
         tb = t[big]

@@ -52,12 +52,12 @@ def make_current_source(a, path: str) -> CoilSetSource:
         axes = np.eye(3)
         if a.helmholtz_constants:
             h = [HelmholtzPair.from_field_constant(c, axes[i], a.helmholtz_constants[i],
-                                                   a.helmholtz_radii[i]) for i in range(3)]
+                                                   None if a.ideal_pairs else a.helmholtz_radii[i]) for i in range(3)]
         else:
             h = [HelmholtzPair(c, axes[i], radius=a.helmholtz_radii[i], turns=a.helmholtz_turns[i]) for i in range(3)]
         if a.maxwell_constants:
-            m = [MaxwellPair.from_gradient_constant(c, axes[i], a.maxwell_constants[i], a.maxwell_radii[i])
-                 for i in range(3)]
+            m = [MaxwellPair.from_gradient_constant(c, axes[i], a.maxwell_constants[i],
+                                                    None if a.ideal_pairs else a.maxwell_radii[i]) for i in range(3)]
         else:
             m = [MaxwellPair(c, axes[i], radius=a.maxwell_radii[i], turns=a.maxwell_turns[i]) for i in range(3)]
         system = HelmholtzMaxwellSystem(tuple(h), tuple(m))

@@ -127,9 +127,11 @@ class ElectromagnetArray:
 class HelmholtzMaxwellCoils:
     """Three orthogonal Helmholtz pairs and three Maxwell pairs (x, y, z) about ``center``.
 
-    With ``helmholtz_constants`` / ``maxwell_constants`` given (non-empty), each pair is the ideal
-    uniform field / ideal linear gradient with those per-ampere constants; otherwise the pairs are
-    exact circular loops of the given radii and turns.
+    Without constants the pairs are exact circular loops of the given radii and turns. With
+    ``helmholtz_constants`` / ``maxwell_constants`` (per-ampere centre values, as in the paper's
+    Table III) each pair reproduces that constant at the centre: as exact loops of the given radii
+    whose turn count matches it (default), or, with ``ideal_pairs: true``, as the ideal uniform
+    field / ideal linear gradient everywhere.
     """
 
     name: str = _f("hm_coils", "", "actuator name")
@@ -140,6 +142,7 @@ class HelmholtzMaxwellCoils:
     maxwell_turns: List[int] = _f([100, 100, 100], "", "turns per coil", length=3, min=1)
     helmholtz_constants: List[float] = _f([], "T/A", "per-ampere centre field of each pair (overrides geometry)")
     maxwell_constants: List[float] = _f([], "T/m/A", "per-ampere centre gradient of each pair (overrides geometry)")
+    ideal_pairs: bool = _f(False, "", "with constants: ideal uniform field / gradient instead of exact loops")
     current_limit: float = _f(20.0, "A", "largest allowed |current| per pair", gt=0.0)
     currents: List[float] = _f([], "A", "open-loop currents [hx, hy, hz, mx, my, mz]")
 

@@ -213,6 +213,7 @@ def _pendulum_scenario(amplitude_deg, duration, time_step=1e-3, log_rate=1000.0,
           name: hm
           helmholtz_constants: [{k}, {k}, {k}]
           maxwell_constants: [0.01, 0.01, 0.01]
+          ideal_pairs: true
           currents: [{float(current)!r}, 0, 0, 0, 0, 0]
         """, "pendulum")
 

@@ -52,6 +52,8 @@ class RollingFieldController(LeafSystem):
         self._kp = float(kp)
         self._turn = float(max_turn_rate)
         self._lookahead = float(lookahead)
+        self._corner = np.radians(15.0)
+        self._min_speed = 0.002
         self._tolerance = float(tolerance)
         self._events = events
         self._name = name
@@ -66,6 +68,12 @@ class RollingFieldController(LeafSystem):
             c.get_abstract_state(self._state).get_value().currents), prerequisites_of_calc={self.all_state_ticket()})
         self.DeclareVectorOutputPort("rotation_axis", 3, lambda c, o: o.SetFromVector(
             c.get_abstract_state(self._state).get_value().axis), prerequisites_of_calc={self.all_state_ticket()})
+
+    @staticmethod
+    def _rotate(v, n, angle):
+        c, sn = np.cos(angle), np.sin(angle)
+        out = c * v + sn * np.cross(n, v)
+        return out / np.linalg.norm(out)
 
     def _update(self, context, state):
         s = copy.deepcopy(context.get_abstract_state(self._state).get_value())
@@ -89,14 +97,30 @@ class RollingFieldController(LeafSystem):
         direction = direction / np.linalg.norm(direction)
         target_axis = np.cross(n, direction)
         target_axis /= np.linalg.norm(target_axis)
-        # Turn the axis towards the target axis at a bounded rate (about n).
+        # Turn the axis towards the target axis at a bounded rate (about n).  A large turn (a path
+        # corner) is made in place: rolling stops with the field horizontal (phi = pi/2 mod pi),
+        # where turning the rotation axis yaws the capsule's moment, and resumes once aligned.
         ang = np.arctan2(np.cross(s.axis, target_axis) @ n, s.axis @ target_axis)
-        step = np.clip(ang, -self._turn * self._period, self._turn * self._period)
-        c, sn = np.cos(step), np.sin(step)
-        a = c * s.axis + sn * np.cross(n, s.axis)
-        a /= np.linalg.norm(a)
-        s.phi += v_ref / self._r * self._period
-        s.axis = a
+        if abs(ang) > 0.5 * np.pi:
+            # The capsule's long axis is a line: reverse the rotation sense instead of turning
+            # 180 deg (a -> -a, phi -> -phi leaves the field unchanged).
+            s.axis = -s.axis
+            s.phi = -s.phi
+            ang = np.arctan2(np.cross(s.axis, target_axis) @ n, s.axis @ target_axis)
+        if abs(ang) > self._corner:
+            omega = max(v_ref, self._min_speed) / self._r
+            target_phi = np.pi * np.floor(s.phi / np.pi) + 0.5 * np.pi
+            if target_phi < s.phi - 1e-9:
+                target_phi += np.pi
+            s.phi = min(s.phi + omega * self._period, target_phi)
+            if abs(np.cos(s.phi)) < 0.2:
+                step = np.clip(ang, -self._turn * self._period, self._turn * self._period)
+                s.axis = self._rotate(s.axis, n, step)
+        else:
+            step = np.clip(ang, -self._turn * self._period, self._turn * self._period)
+            s.axis = self._rotate(s.axis, n, step)
+            s.phi += v_ref / self._r * self._period
+        a = s.axis
         b = self._b0 * (np.cos(s.phi) * n + np.sin(s.phi) * np.cross(a, n))
         B_bar = self._src.actuation_matrix(p)
         res = self._alloc.solve(B_bar, np.array([1.0, 0.0, 0.0]), b)

@@ -1,0 +1,40 @@
+"""Real-time factor of the bundled scenarios, headless, side by side in one run.
+
+Usage: python benchmarks/scenarios.py [--duration S] [NAME ...]
+
+For each scenario: the simulated duration (a --duration override, default 5 s), the plant time
+step, the wall time of the simulation loop (excluding the diagram build) and the real-time
+factor (simulated time / simulation wall time), plus the run status.  Goal (issue 3): >= 5x real
+time for the capsule scenarios on the 2-core CI machine.
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+from magdrake.runner import run_scenario
+from magdrake.scenario_io import bundled_scenarios, load_scenario
+
+CAPSULE_SCENARIOS = ["demo_capsule_helmholtz", "validation2_capsule_hm_coils", "case3_single_arm", "case3_dual_arm"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", help="scenarios (default: the capsule scenarios)")
+    ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per scenario")
+    args = ap.parse_args(argv)
+    names = args.names or [n for n in CAPSULE_SCENARIOS if n in bundled_scenarios()]
+    print(f"{'scenario':32s} {'sim s':>6s} {'step ms':>8s} {'wall s':>8s} {'RTF':>7s}  status")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            s = load_scenario(name, [f"simulation.duration={args.duration}"])
+            m = run_scenario(s, Path(tmp) / name)
+            print(f"{name:32s} {m['sim_time_s']:6.2f} {1e3 * s.simulation.time_step:8.2f} "
+                  f"{m.get('simulate_wall_time_s', float('nan')):8.2f} {m['realtime_factor'] or 0.0:7.2f}  "
+                  f"{m['status']}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -30,7 +30,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from . import scenario as sc
 from .models.field_sources import DipoleSource
-from .plant.capsule import CapsuleHandle, add_capsule, contact_properties, pose_to_transform
+from .plant.capsule import CapsuleHandle, add_capsule, capsule_buoyancy, contact_properties, pose_to_transform
 from .systems.csv_logger import CsvLogger
 from .systems.magnetic_wrench import MagneticWrench, RobotMagnet, SourceBinding
 from .systems.robot_pose import RobotPoses
@@ -264,14 +264,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         from .systems.robot_pose import RobotPoses as _RP
 
         ctrl_caps = [robots[n] for n in controlled]
-        buoy = []
-        for h in ctrl_caps:
-            b = h.config.buoyancy
-            if b < 0:
-                r = 0.5 * h.config.diameter
-                vol = np.pi * r**2 * max(h.config.length - h.config.diameter, 0) + 4 / 3 * np.pi * r**3
-                b = s.environment.fluid_density * np.linalg.norm(gravity) * vol
-            buoy.append(b)
+        buoy = [capsule_buoyancy(h.config, s.environment.fluid_density, np.linalg.norm(gravity)) for h in ctrl_caps]
         ctrl = builder.AddSystem(CapsulePositionController(
             controlled, [h.config.mass for h in ctrl_caps], buoy, gravity, kp=np.asarray(c.kp), ki=np.asarray(c.ki),
             kd=np.asarray(c.kd), period=period, max_force=c.max_force, feedforward=c.gravity_feedforward,

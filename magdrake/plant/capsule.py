@@ -22,6 +22,17 @@ def pose_to_transform(pose: Pose) -> RigidTransform:
     return RigidTransform(RollPitchYaw(np.radians(pose.rpy_deg)), np.asarray(pose.position, float))
 
 
+def capsule_volume(cfg: CapsuleRobot) -> float:
+    """Volume (m^3) of the capsule shape: a cylinder of length L - D between two hemispheres."""
+    r = 0.5 * cfg.diameter
+    return float(np.pi * r**2 * max(cfg.length - cfg.diameter, 0.0) + 4.0 / 3.0 * np.pi * r**3)
+
+
+def capsule_buoyancy(cfg: CapsuleRobot, fluid_density: float, gravity_magnitude: float) -> float:
+    """Upward buoyancy (N): ``cfg.buoyancy`` when >= 0, else Archimedes rho g V."""
+    return cfg.buoyancy if cfg.buoyancy >= 0 else fluid_density * gravity_magnitude * capsule_volume(cfg)
+
+
 @dataclass
 class CapsuleHandle:
     name: str

@@ -66,12 +66,9 @@ class FluidForces(LeafSystem):
         g = np.asarray(gravity, float)
         gn = np.linalg.norm(g)
         self._up = -g / gn if gn > 0 else np.array([0.0, 0.0, 1.0])
-        self._b = []
-        for h in self._caps:
-            c = h.config
-            r = 0.5 * c.diameter
-            volume = np.pi * r**2 * max(c.length - c.diameter, 0.0) + 4.0 / 3.0 * np.pi * r**3
-            self._b.append(c.buoyancy if c.buoyancy >= 0 else fluid_density * gn * volume)
+        from ..plant.capsule import capsule_buoyancy
+
+        self._b = [capsule_buoyancy(h.config, fluid_density, gn) for h in self._caps]
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("body_velocities", AbstractValue.Make([SpatialVelocity()]))
         self.DeclareAbstractOutputPort(

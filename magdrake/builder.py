@@ -287,13 +287,15 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             moments = [next(a for a in s.actuators if a.name == n).magnet_moment for n in arms]
             kin = ArmMagnetKinematics(plant, arm_list, moments)
             K = len(arm_list)
+            field_mode = first_rows == "bhat" and c.heading_target == "field"
             allocator = PermanentMagnetAllocator(
-                mode=f"{first_rows}_force", joint_lower=np.tile(UR5_POSITION_LOWER, K),
+                mode="field_force" if field_mode else f"{first_rows}_force", field_ref=c.field_magnitude, joint_lower=np.tile(UR5_POSITION_LOWER, K),
                 joint_upper=np.tile(UR5_POSITION_UPPER, K), max_joint_speed=c.max_joint_speed,
                 damping_max=c.damping, manipulability_threshold=c.manipulability_threshold,
                 force_ref=max(c.max_force * 0.1, 1e-6),
                 arm_joints=[list(range(6 * k, 6 * k + 6)) for k in range(K)],
-                posture=np.concatenate([arm_q0[n] for n in arms]), posture_gain=c.posture_gain)
+                posture=np.concatenate([arm_q0[n] for n in arms]), posture_gain=c.posture_gain,
+                min_magnet_distance=c.min_magnet_distance)
             # Initial allocation: the arms start where the initial targets are met (bounded solve).
             q_init = np.concatenate([arm_q0[n] for n in arms])
             p0 = np.array([pose_to_transform(h.config.initial_pose).translation() for h in ctrl_caps])
@@ -304,7 +306,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
                 up = -gravity / np.linalg.norm(gravity) if np.linalg.norm(gravity) > 0 else np.array([0, 0, 1.0])
                 ff = ((h.config.mass * np.linalg.norm(gravity) - b) * up if c.gravity_feedforward
                       else np.zeros(3)) + np.asarray(c.force_offset, float)
-                t0.append(np.concatenate([hd if first_rows == "bhat" else np.zeros(3), ff]))
+                first = hd * (c.field_magnitude if field_mode else 1.0) if first_rows == "bhat" else np.zeros(3)
+                t0.append(np.concatenate([first, ff]))
             sol = allocator.solve(q_init, kin, p0, m0, np.array(t0), dt=1.0, max_iterations=200)
             if not sol.converged:
                 events.add(0.0, "allocation", "initial arm allocation did not meet the initial targets: "
@@ -314,7 +317,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
                 arm_q0[n] = q_init[6 * k:6 * k + 6]
             alloc = builder.AddSystem(PermanentMagnetAllocation(
                 kin, allocator, [np.linalg.norm(h.moment_B) for h in ctrl_caps], q_init, period=period,
-                offset=s.simulation.time_step, events=events))
+                offset=s.simulation.time_step, events=events,
+                field_magnitude=c.field_magnitude if field_mode else None))
             alloc.set_name("magnet_allocation")
             builder.Connect(ctrl.GetOutputPort("targets"), alloc.GetInputPort("targets"))
             builder.Connect(ctrl_poses.get_output_port(), alloc.GetInputPort("poses"))

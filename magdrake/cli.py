@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SCENARIO = "demo_capsule_helmholtz"
+DEFAULT_SCENARIO = "case3_dual_arm"
 
 
 def _overrides(args) -> list[str]:

@@ -214,10 +214,14 @@ class ControllerConfig:
                                    length=3)
     orientation: str = _f("open_loop", "", "heading control", choices=["open_loop", "pid"])
     field_magnitude: float = _f(0.005, "T", "field magnitude requested from electromagnets (open-loop heading)", gt=0.0)
+    heading_target: str = _f("direction", "", "arm-magnet allocation of the open-loop heading: the field direction "
+                             "only (eq. 27) or a field vector of field_magnitude", choices=["direction", "field"])
     damping: float = _f(0.05, "", "maximum damping of the damped least-squares arm allocation", min=0.0)
     max_joint_speed: float = _f(1.0, "rad/s", "joint increment limit of the allocation per second", gt=0.0)
     manipulability_threshold: float = _f(1e-3, "m^3", "arm manipulability below which a singularity event is raised", min=0.0)
     posture_gain: float = _f(0.0, "", "per-step pull of the arms towards their initial joints in the task null space", min=0.0, max=1.0)
+    min_magnet_distance: float = _f(0.0, "m", "arm-held magnets closer than this are pushed apart by the allocation "
+                                    "(keeps the arms' wrists from colliding; 0: off)", min=0.0)
     allocation_iterations: int = _f(1, "", "allocation iterations per control step", min=1, max=50)
     rolling_frequency: float = _f(1.0, "Hz", "rotating-field frequency (rolling kind)", gt=0.0)
 

@@ -415,6 +415,9 @@ class PermanentMagnetAllocator:
     arm_joints : optional list (per magnet) of joint indices of its arm, for the manipulability;
         default: all joints for one magnet, else the non-zero columns of each magnet's Jacobian
         (a revolute or prismatic joint's column never vanishes on its own arm).
+    min_magnet_distance, separation_ref : with several magnets, each pair closer than
+        min_magnet_distance (m) adds the task row (d_min - |p_i - p_j|) / separation_ref, pushing
+        the magnets (and the arms carrying them) apart; 0 disables it.
     posture, posture_gain : redundancy resolution. With a posture q_h (n_q,), each step adds the
         null-space motion (I - J^+ J) k (q_h - q), k = posture_gain per step, which pulls the
         arms towards q_h without disturbing the magnetic task to first order (keeps several arms
@@ -427,8 +430,13 @@ class PermanentMagnetAllocator:
                  field_ref: float = FIELD_REF, gradient_ref: float = GRADIENT_REF,
                  torque_ref: Optional[float] = None, force_ref: Optional[float] = None,
                  tolerance: float = 0.01, arm_joints: Optional[Sequence[Sequence[int]]] = None,
-                 posture=None, posture_gain: float = 0.0):
+                 posture=None, posture_gain: float = 0.0, min_magnet_distance: float = 0.0,
+                 separation_ref: float = 0.005):
         self.mode = mode
+        if not (np.isfinite(min_magnet_distance) and min_magnet_distance >= 0):
+            raise ValueError(f"min_magnet_distance must be >= 0 (m), got {min_magnet_distance}")
+        self.min_magnet_distance = float(min_magnet_distance)
+        self.separation_ref = _positive(separation_ref, "separation_ref")
         self.posture = None if posture is None else np.asarray(posture, dtype=float)
         if not (np.isfinite(posture_gain) and 0.0 <= posture_gain <= 1.0):
             raise ValueError(f"posture_gain must be in [0, 1], got {posture_gain}")
@@ -587,6 +595,24 @@ class PermanentMagnetAllocator:
             lo[bad] = hi[bad] = back[bad]
         return lo, hi, dmax
 
+    def _separation_rows(self, magnet_positions, Ja, K):
+        """Rows (weighted) and errors pushing apart magnet pairs closer than min_magnet_distance."""
+        if self.min_magnet_distance <= 0 or K < 2:
+            return None, None
+        P = np.asarray(magnet_positions, dtype=float)
+        rows, errs = [], []
+        for i in range(K):
+            for j in range(i + 1, K):
+                dvec = P[i] - P[j]
+                dist = float(np.linalg.norm(dvec))
+                if 0 < dist < self.min_magnet_distance:
+                    u = dvec / dist  # d|p_i - p_j| = u . (v_i - v_j); rows 3:6 of J are v
+                    rows.append(u @ (Ja[i][3:6] - Ja[j][3:6]) / self.separation_ref)
+                    errs.append((self.min_magnet_distance - dist) / self.separation_ref)
+        if not rows:
+            return None, None
+        return np.array(rows), np.array(errs)
+
     def _damped_solve(self, Jw, e, r):
         """dq = sum_i s_i/(s_i^2 + lam^2) v_i u_i^T e over the first r singular values."""
         if Jw.shape[1] == 0:
@@ -631,8 +657,15 @@ class PermanentMagnetAllocator:
         Jw = w[:, None] * J
         ew = w * e
         task_dof = R * sum(_BLOCK_DOF[b] for b in self.blocks)
-        r_all = min(task_dof, nq)
         events = []
+        sep_rows, sep_err = self._separation_rows(magnet_positions, Ja, K)
+        if sep_rows is not None:
+            Jw = np.vstack([Jw, sep_rows])
+            ew = np.concatenate([ew, sep_err])
+            task_dof += len(sep_err)
+            events.append(f"magnets closer than min_magnet_distance {self.min_magnet_distance} m: "
+                          f"{len(sep_err)} separation row(s) active")
+        r_all = min(task_dof, nq)
 
         # diagnostics: arms and Jacobians
         manip = np.zeros(K)

@@ -1,11 +1,12 @@
 # Paper use case III (capsule endoscopy), dual-magnet actuator: two UR5 arms, each holding a
 # 20 A m^2 magnet, levitate and steer a 8.60 g capsule (0.13 A m^2) along a square at a fixed
 # heading; position PID (eq. 26) + open-loop heading (eq. 25), allocated jointly (eqs. 27-30).
-# The arms stand on opposite sides of the 100 mm square, each at the edge of its reach for the
-# far side (the single-arm case hits an elbow singularity there).
-# KNOWN ISSUE (open in issue 3): the joint allocation has no arm-arm separation term yet; the
-# two 20 A m^2 magnets must both come within ~7 cm of the capsule to lift it, the wrists then
-# touch and the capsule is lost within a second. The single-arm case runs as intended.
+# arm_left stands where the single-arm case does (its elbow straightens on the far side of the
+# square); arm_right stands on the other side, within easy reach of the whole square. The joint
+# allocation keeps the magnets >= 15 cm apart (min_magnet_distance: the UR5 wrists would collide
+# otherwise) and pulls the arms towards their initial postures in the task null space; it ends up
+# carrying the capsule with arm_right while arm_left stays parked. Lifting the 8.6 g capsule needs
+# a magnet within ~7 cm, so two 20 A m^2 magnets cannot share the load while 15 cm apart.
 # The capsule floats in gastric fluid (buoyancy 0.0148 N as in the reference scene, viscous drag).
 name: case3_dual_arm
 description: capsule on a square path, levitated and steered by two arm-held magnets (paper case III)
@@ -40,7 +41,7 @@ actuators:
 - !RobotArmMagnet
   name: arm_left
   base_pose: {position: [-0.87, -0.109, -0.03], rpy_deg: [0, 0, 180]}
-  initial_joints_deg: [-3.7, -40.8, 64.8, -114.0, -90.0, 86.3]  # magnet above the start, 4 cm to -x
+  initial_joints_deg: [-4.7, -62.5, 97.3, -124.8, -90.0, 85.3]  # magnet parked 20 cm to -x of the start
   magnet_moment: 20.0
   magnet_offset: 0.03
   tool_axis: [0, 0, 1]
@@ -49,8 +50,8 @@ actuators:
   magnet_length: 0.03
 - !RobotArmMagnet
   name: arm_right
-  base_pose: {position: [0.87, 0.109, -0.03], rpy_deg: [0, 0, 0]}
-  initial_joints_deg: [3.2, -19.2, 22.4, -93.2, -90.0, -86.8]  # magnet above the start, 4 cm to +x
+  base_pose: {position: [0.55, 0.109, -0.03], rpy_deg: [0, 0, 0]}
+  initial_joints_deg: [4.7, -59.4, 99.5, -130.1, -90.0, -85.3]  # magnet 6 cm above the start
   magnet_moment: 20.0
   magnet_offset: 0.03
   tool_axis: [0, 0, 1]
@@ -79,3 +80,5 @@ controller:
   damping: 0.05
   max_joint_speed: 1.0
   manipulability_threshold: 0.02
+  min_magnet_distance: 0.15
+  posture_gain: 0.05

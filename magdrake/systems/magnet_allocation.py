@@ -13,6 +13,10 @@ and unmet targets are reported to the run's event log.
 Ports
 -----
 Inputs: ``targets`` (6R: [b_hat* or tau*, f*] per capsule), ``poses`` (6R: p, m_hat per capsule).
+With ``field_magnitude`` set, the heading rows are scaled to a field vector of that magnitude
+(the allocator then works in "field_force" mode): on a supporting wall the force target no
+longer fixes the magnet distance, and a unit-direction target alone would let the magnets drift
+away to an arbitrarily weak field.
 Outputs: ``<arm>_desired_state`` (12: q_d, v_d in rad, rad/s) per arm; ``diagnostics``
 (K + 3R: manipulability per arm, then heading error (deg), force error (N) and field magnitude
 (T) at each capsule).
@@ -69,13 +73,14 @@ class _AllocState:
 
 class PermanentMagnetAllocation(LeafSystem):
     def __init__(self, kinematics: ArmMagnetKinematics, allocator: PermanentMagnetAllocator, robot_moments,
-                 q0, *, period: float, offset: float, events=None):
+                 q0, *, period: float, offset: float, events=None, field_magnitude: float | None = None):
         super().__init__()
         self.kin = kinematics
         self.allocator = allocator
         self._moments = np.asarray(robot_moments, float)  # |m| per capsule
         self._period = float(period)
         self._events = events
+        self._bmag = field_magnitude
         K = len(kinematics.arms)
         R = len(self._moments)
         self._K, self._R = K, R
@@ -103,7 +108,9 @@ class PermanentMagnetAllocation(LeafSystem):
 
     def _update(self, context, state):
         s = copy.deepcopy(context.get_abstract_state(self._state).get_value())
-        targets = self._targets.Eval(context).reshape(self._R, 6)
+        targets = np.array(self._targets.Eval(context), float).reshape(self._R, 6)
+        if self._bmag is not None:  # heading rows -> a field vector of the requested magnitude
+            targets[:, :3] *= self._bmag / np.linalg.norm(targets[:, :3], axis=1, keepdims=True)
         poses = self._poses.Eval(context).reshape(self._R, 6)
         q = s.q_cmd
         p_a, m_a, J = self.kin(q)

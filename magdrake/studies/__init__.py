@@ -1,0 +1,1 @@
+"""Bundled example studies (YAML), loaded by name with magdrake.study.load_study."""

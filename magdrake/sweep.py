@@ -1,0 +1,740 @@
+"""Design-study execution: parameter sweeps and optimisation, serial or on Dask.
+
+``magdrake sweep STUDY [--workers N | --scheduler ADDRESS] [--out DIR] [--resume]``
+
+Every variant is an independent simulation: the worker receives the base scenario as YAML
+*text* with ``--set`` overrides (Drake objects do not pickle), applies and validates them
+(:func:`magdrake.scenario_io.parse_scenario_text`), runs :func:`magdrake.runner.run_scenario`
+into its own run folder ``runs/<variant_id>/`` and returns one row.  Rows go to
+``results.csv`` (appended and fsync'ed as each variant finishes: the journal an interrupted sweep
+resumes from) and ``results.parquet`` (rewritten at most once a second and at the end).
+
+Statuses: ``ok``, ``diverged``, ``failed`` (from the run), ``invalid`` (the override or the
+resulting scenario does not validate, or the scenario cannot be built; the message says why) and
+``crashed`` (the worker process died or the task raised outside the run).  None aborts the
+sweep; ``--resume`` skips every variant whose id already has a row, except ``crashed`` ones.
+
+Executors: ``--workers 0`` runs serially in this process; ``--workers N`` (default: one per
+core) starts a local Dask cluster of N worker processes with one thread each, the scheduler
+and workers bound to 127.0.0.1; ``--scheduler ADDRESS`` connects to an existing scheduler.
+
+A study with an ``objective`` runs ``scipy.optimize.differential_evolution`` instead of the
+sampling design; its ``workers=`` map function evaluates each generation as one batch through
+the same executor (``updating='deferred'``), and every evaluation is recorded as a row
+(``source`` = optimizer, ``batch`` = generation).  Constraints are handled by penalties
+(Deb's feasibility rule as a scalar, Deb, Comput. Methods Appl. Mech. Eng. 186 (2000)):
+feasible rows have energy sign * objective, infeasible ones INFEASIBLE * (1 + relative
+violation), rows without a usable objective FAILED_ENERGY.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import json
+import math
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Iterator, Optional
+
+import numpy as np
+
+from .study import (Study, StudyError, Variant, bundled_studies, base_source, extract_metric, load_study,
+                    make_variant, study_to_yaml, study_variants)
+
+DONE_STATUSES = ("ok", "diverged", "failed", "invalid")
+STATUSES = DONE_STATUSES + ("crashed",)
+FAILED_ENERGY = 1e12
+INFEASIBLE = 1e9
+PARQUET_INTERVAL_S = 1.0
+
+
+class SweepError(ValueError):
+    """A sweep cannot start (e.g. its results folder belongs to another study)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The worker side
+# ---------------------------------------------------------------------------------------------
+def evaluate_variant(task: dict) -> dict:
+    """Build, validate and run one variant from YAML text; never raises for a bad variant.
+
+    ``task``: ``variant_id``, ``params`` (path -> value), ``base_text``, ``base_label``,
+    ``overrides`` (base overrides then the variant's, ``--set`` syntax), ``metrics`` (paths into
+    metrics.json), ``run_dir`` (absolute) and ``run_rel`` (as recorded in the row).
+    Returns ``variant_id``, ``status``, ``message``, ``wall_time_s``, ``run_dir``, ``worker``,
+    ``params`` and ``metrics`` (path -> value or None).
+    """
+    from .builder import BuildError
+    from .runner import run_scenario
+    from .scenario_io import ScenarioError, parse_scenario_text
+
+    t0 = time.perf_counter()
+    row = {"variant_id": task["variant_id"], "status": "failed", "message": "", "run_dir": "",
+           "worker": f"{socket.gethostname()}:{os.getpid()}", "params": dict(task["params"]),
+           "metrics": {m: None for m in task["metrics"]}}
+    try:
+        scenario = parse_scenario_text(task["base_text"], f"{task['base_label']} [variant {task['variant_id']}]",
+                                       task["overrides"])
+    except ScenarioError as exc:
+        row.update(status="invalid", message=str(exc))
+    else:
+        try:
+            metrics = run_scenario(scenario, Path(task["run_dir"]))
+            row.update(status=metrics["status"], message=metrics.get("message", ""), run_dir=task["run_rel"],
+                       metrics={m: extract_metric(metrics, m) for m in task["metrics"]})
+        except BuildError as exc:
+            row.update(status="invalid", message=f"cannot build: {exc}", run_dir=task["run_rel"])
+        except Exception as exc:  # a failure of this variant only
+            row.update(status="failed", message=f"{type(exc).__name__}: {exc}", run_dir=task["run_rel"])
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def _probe_worker(out_dir: str) -> dict:
+    """Import the simulation stack once (warm-up) and report whether ``out_dir`` is writable."""
+    import magdrake.builder  # noqa: F401
+    import magdrake.runner  # noqa: F401
+
+    probe = Path(out_dir) / f".probe-{socket.gethostname()}-{os.getpid()}"
+    try:
+        probe.write_text("ok")
+        probe.unlink()
+        writable = True
+    except OSError:
+        writable = False
+    return {"host": socket.gethostname(), "pid": os.getpid(), "writable": writable}
+
+
+def _crashed_row(task: dict, exc: BaseException) -> dict:
+    return {"variant_id": task["variant_id"], "status": "crashed", "message": f"{type(exc).__name__}: {exc}",
+            "run_dir": "", "worker": "", "params": dict(task["params"]),
+            "metrics": {m: None for m in task["metrics"]}, "wall_time_s": float("nan")}
+
+
+# ---------------------------------------------------------------------------------------------
+# Executors
+# ---------------------------------------------------------------------------------------------
+class SerialExecutor:
+    """Runs variants one after the other in this process (debugging, benchmarks' baseline)."""
+
+    description = "serial (this process)"
+    n_workers = 1
+
+    def run(self, tasks: Iterable[dict]) -> Iterator[dict]:
+        for task in tasks:
+            try:
+                yield evaluate_variant(task)
+            except Exception as exc:  # defensive: evaluate_variant catches the run's errors
+                yield _crashed_row(task, exc)
+
+
+class DaskExecutor:
+    """Submits variants to a ``distributed.Client``; yields rows as they complete."""
+
+    def __init__(self, client, description: str = ""):
+        self.client = client
+        info = client.scheduler_info()
+        self.n_workers = max(1, len(info.get("workers", {})))
+        self.description = description or f"Dask scheduler {client.scheduler.address} ({self.n_workers} workers)"
+
+    def run(self, tasks: Iterable[dict]) -> Iterator[dict]:
+        from distributed import as_completed
+
+        tasks = list(tasks)
+        futures = {}
+        for task in tasks:
+            fut = self.client.submit(evaluate_variant, task, pure=False,
+                                     key=f"magdrake-variant-{task['variant_id']}-{os.urandom(4).hex()}")
+            futures[fut] = task
+        try:
+            for fut in as_completed(futures):
+                task = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # worker died (KilledWorker) or the task raised
+                    row = _crashed_row(task, exc)
+                fut.release()
+                yield row
+        finally:
+            pending = [f for f in futures if not f.done()]
+            if pending:
+                self.client.cancel(pending)
+
+
+def default_worker_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def open_executor(workers: Optional[int] = None, scheduler: Optional[str] = None, client=None,
+                  out_dir: Optional[Path] = None, log: Callable = print):
+    """An executor as a context manager.
+
+    ``client``: use this ``distributed.Client`` (left open); ``scheduler``: connect to that
+    address (the cluster is left running); ``workers == 0``: serial; otherwise a local cluster of
+    ``workers`` processes (default one per core), ``threads_per_worker=1``, every socket on
+    127.0.0.1 (scheduler, workers, nannies, dashboard on a random port).
+    """
+    if client is not None:
+        ex = DaskExecutor(client)
+        _check_workers(client, out_dir, log)
+        yield ex
+        return
+    if scheduler:
+        from distributed import Client
+
+        c = Client(scheduler, timeout="30s")
+        try:
+            ex = DaskExecutor(c, f"Dask scheduler {scheduler}")
+            if ex.n_workers == 0:
+                log("waiting for a worker to join the scheduler ...")
+            c.wait_for_workers(1, timeout=120)
+            ex.n_workers = max(1, len(c.scheduler_info()["workers"]))
+            ex.description = f"Dask scheduler {scheduler} ({ex.n_workers} workers)"
+            _check_workers(c, out_dir, log)
+            yield ex
+        finally:
+            c.close()
+        return
+    if workers == 0:
+        yield SerialExecutor()
+        return
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    n = workers or default_worker_count()
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=":0", silence_logs=logging.ERROR)
+    c = Client(cluster)
+    try:
+        ex = DaskExecutor(c, f"local Dask cluster, {n} worker process(es) x 1 thread at {cluster.scheduler_address}")
+        _check_workers(c, out_dir, log)
+        yield ex
+    finally:
+        c.close()
+        cluster.close()
+
+
+def _check_workers(client, out_dir, log) -> None:
+    if out_dir is None:
+        return
+    probes = client.run(_probe_worker, str(Path(out_dir).resolve()))
+    blind = [p["host"] for p in probes.values() if not p["writable"]]
+    if blind:
+        log(f"warning: workers on {sorted(set(blind))} cannot write to {out_dir}: their run folders "
+            f"stay on their own disks (use a shared file system for --out)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Results store
+# ---------------------------------------------------------------------------------------------
+def _param_numeric(spec) -> bool:
+    if spec.values:
+        return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec.values)
+    return True
+
+
+def result_columns(study: Study) -> tuple[list, dict]:
+    """Column names and kinds of a study's results table."""
+    cols = {"variant_id": "str", "status": "str", "message": "str", "source": "str", "batch": "int",
+            "wall_time_s": "float", "run_dir": "str", "worker": "str", "finished_at": "str"}
+    for p in study.parameters:
+        cols[f"param:{p.path}"] = "float" if _param_numeric(p) else "json"
+    for m in study.metrics:
+        cols[f"metric:{m}"] = "auto"
+    if study.objective is not None:
+        cols["energy"] = "float"
+        cols["feasible"] = "bool"
+    return list(cols), cols
+
+
+def _encode(value, kind: str):
+    """A row value -> its stored form (floats, JSON text for structures, None for missing)."""
+    if value is None:
+        return None
+    if kind == "json":
+        return json.dumps(value)
+    if kind in ("float", "auto") and isinstance(value, (bool, int, float, np.number)):
+        v = float(value)
+        return v if math.isfinite(v) or kind == "float" else None
+    if kind == "auto":
+        return value if isinstance(value, str) else json.dumps(value)
+    if kind == "int":
+        return int(value)
+    if kind == "bool":
+        return bool(value)
+    return str(value)
+
+
+def _csv_text(value) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _decode(text: str, kind: str):
+    if text == "":
+        return float("nan") if kind == "float" else None
+    if kind == "float":
+        return float(text)
+    if kind == "int":
+        return int(text)
+    if kind == "bool":
+        return text == "True"
+    if kind == "auto":
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    return text
+
+
+class ResultsStore:
+    """``results.csv`` (append-only journal, fsync per row) and ``results.parquet`` (snapshot)."""
+
+    def __init__(self, out_dir: Path, columns: list, kinds: dict):
+        self.out_dir = Path(out_dir)
+        self.csv_path = self.out_dir / "results.csv"
+        self.parquet_path = self.out_dir / "results.parquet"
+        self.columns, self.kinds = list(columns), dict(kinds)
+        self.rows: dict = {}
+        self._fh = None
+        self._last_parquet = 0.0
+
+    def exists(self) -> bool:
+        return self.csv_path.is_file() and self.csv_path.stat().st_size > 0
+
+    def load(self) -> dict:
+        """Rows of an existing journal by variant id (the last row of an id wins); a line cut
+        by an interruption is dropped.  Columns the study no longer has are kept."""
+        with open(self.csv_path, newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, [])
+            for extra in header:
+                if extra not in self.kinds:
+                    self.columns.append(extra)
+                    self.kinds[extra] = "auto"
+            for line in reader:
+                if len(line) != len(header):
+                    continue
+                row = {c: _decode(t, self.kinds.get(c, "auto")) for c, t in zip(header, line)}
+                if row.get("status") in STATUSES and row.get("variant_id"):
+                    self.rows[row["variant_id"]] = row
+        return self.rows
+
+    def open(self) -> None:
+        """Start the journal (rewritten compactly from the loaded rows) for appending."""
+        tmp = self.csv_path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(self.columns)
+            for row in self.rows.values():
+                w.writerow([_csv_text(row.get(c)) for c in self.columns])
+        tmp.replace(self.csv_path)
+        self._fh = open(self.csv_path, "a", newline="")
+        self._writer = csv.writer(self._fh)
+        self.write_parquet()
+
+    def add(self, row: dict) -> dict:
+        """Append one flat row (already encoded) and refresh the parquet snapshot if due."""
+        self.rows[row["variant_id"]] = row
+        self._writer.writerow([_csv_text(row.get(c)) for c in self.columns])
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        if time.monotonic() - self._last_parquet >= PARQUET_INTERVAL_S:
+            self.write_parquet()
+        return row
+
+    def frame(self):
+        import pandas as pd
+
+        data = {c: [r.get(c) for r in self.rows.values()] for c in self.columns}
+        for c, kind in self.kinds.items():
+            vals = data.get(c, [])
+            if kind == "auto" and any(isinstance(v, str) for v in vals):
+                data[c] = [None if v is None or (isinstance(v, float) and math.isnan(v)) else
+                           (v if isinstance(v, str) else json.dumps(v)) for v in vals]
+            elif kind in ("auto", "float"):
+                data[c] = [float("nan") if v is None else float(v) for v in vals]
+        df = pd.DataFrame(data, columns=self.columns)
+        if "batch" in df:
+            df["batch"] = df["batch"].astype("Int64")
+        if "feasible" in df:
+            df["feasible"] = df["feasible"].astype("boolean")
+        return df
+
+    def write_parquet(self) -> None:
+        tmp = self.parquet_path.with_suffix(".parquet.tmp")
+        self.frame().to_parquet(tmp, index=False)
+        tmp.replace(self.parquet_path)
+        self._last_parquet = time.monotonic()
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+            self.write_parquet()
+
+
+def flatten_row(raw: dict, study: Study, kinds: dict, source: str = "sweep", batch: int = 0) -> dict:
+    """A worker row (nested params/metrics) -> the stored flat row."""
+    row = {"variant_id": raw["variant_id"], "status": raw["status"], "message": raw.get("message", ""),
+           "source": source, "batch": batch, "wall_time_s": float(raw.get("wall_time_s", float("nan"))),
+           "run_dir": raw.get("run_dir", ""), "worker": raw.get("worker", ""),
+           "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    for p in study.parameters:
+        c = f"param:{p.path}"
+        row[c] = _encode(raw["params"].get(p.path), kinds[c])
+    for m in study.metrics:
+        row[f"metric:{m}"] = _encode(raw["metrics"].get(m), "auto")
+    return row
+
+
+def load_results(out_dir):
+    """The results table of a sweep folder as a DataFrame (parquet, else the CSV journal)."""
+    import pandas as pd
+
+    out_dir = Path(out_dir)
+    if (out_dir / "results.parquet").is_file():
+        return pd.read_parquet(out_dir / "results.parquet")
+    if (out_dir / "results.csv").is_file():
+        return pd.read_csv(out_dir / "results.csv")
+    raise FileNotFoundError(f"{out_dir}: no results.parquet or results.csv (not a sweep folder?)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Sweep driver
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class SweepSummary:
+    out_dir: Path
+    executor: str
+    total: int = 0
+    executed: int = 0
+    skipped: int = 0
+    statuses: dict = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    optimum: Optional[dict] = None
+
+
+class _Context:
+    """What every task of one sweep shares."""
+
+    def __init__(self, study: Study, out_dir: Path, extra_overrides=()):
+        self.study = study
+        self.out_dir = Path(out_dir).resolve()
+        self.base_text, self.base_label = base_source(study)
+        self.overrides = list(study.overrides) + list(extra_overrides)
+        self.fingerprint = {"base_label": self.base_label, "base_text_sha256": _sha(self.base_text),
+                            "overrides": self.overrides}
+
+    def task(self, v: Variant) -> dict:
+        rel = f"runs/{v.variant_id}"
+        return {"variant_id": v.variant_id, "params": v.params, "base_text": self.base_text,
+                "base_label": self.base_label, "overrides": self.overrides + v.overrides(),
+                "metrics": list(self.study.metrics), "run_dir": str(self.out_dir / rel), "run_rel": rel}
+
+
+def _sha(text: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _refresh_metrics(store: ResultsStore, study: Study) -> None:
+    """Re-read the study's metrics from finished run folders (a resumed study may list new ones)."""
+    for row in store.rows.values():
+        folder = row.get("run_dir")
+        if row.get("status") not in ("ok", "diverged", "failed") or not folder:
+            continue
+        path = store.out_dir / folder / "metrics.json"
+        if not path.is_file():
+            continue
+        try:
+            metrics = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        for m in study.metrics:
+            row[f"metric:{m}"] = _encode(extract_metric(metrics, m), "auto")
+
+
+def _describe_row(row: dict, study: Study) -> str:
+    ps = " ".join(f"{p.path}={_short(row.get('param:' + p.path))}" for p in study.parameters)
+    ms = " ".join(f"{m}={_short(row.get('metric:' + m))}" for m in study.metrics[:3])
+    return f"{ps}  {ms}".rstrip()
+
+
+def _short(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    s = str(v)
+    return s if len(s) <= 40 else s[:37] + "..."
+
+
+def run_sweep(study: Study, out_dir, *, workers: Optional[int] = None, scheduler: Optional[str] = None,
+              client=None, resume: bool = False, extra_overrides: Iterable[str] = (),
+              on_row: Optional[Callable[[dict], None]] = None, log: Callable = print) -> SweepSummary:
+    """Run a study (its sampling design, or its optimisation when it has an objective).
+
+    Writes ``out_dir``/``study.yaml``, ``sweep.json`` (what the results were made from),
+    ``results.csv``, ``results.parquet``, ``runs/<variant_id>/`` and, for an objective,
+    ``optimum.json``.  ``resume``: continue an existing folder, skipping variants with a row
+    (``crashed`` rows are run again); without it an existing results folder is an error.
+    ``on_row(row)`` is called after each stored row (an exception there stops the sweep; the
+    rows so far stay written).
+    """
+    t0 = time.perf_counter()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ctx = _Context(study, out_dir, extra_overrides)
+    columns, kinds = result_columns(study)
+    store = ResultsStore(out_dir, columns, kinds)
+    meta_path = out_dir / "sweep.json"
+    if store.exists():
+        if not resume:
+            raise SweepError(f"{out_dir} already holds sweep results; pass --resume to continue them "
+                             f"or choose another --out")
+        if meta_path.is_file():
+            old = json.loads(meta_path.read_text()).get("fingerprint", {})
+            if old and old != ctx.fingerprint:
+                raise SweepError(f"{out_dir} holds results of a different base scenario or overrides "
+                                 f"({old.get('base_label')}, {old.get('overrides')}); choose another --out")
+        store.load()
+        _refresh_metrics(store, study)
+    meta_path.write_text(json.dumps({"study": study.name, "fingerprint": ctx.fingerprint}, indent=2) + "\n")
+    (out_dir / "study.yaml").write_text(study_to_yaml(study))
+    store.open()
+    summary = SweepSummary(out_dir=out_dir, executor="")
+    try:
+        if study.objective is not None:
+            _optimise(study, ctx, store, summary, workers, scheduler, client, on_row, log)
+        else:
+            variants = study_variants(study)
+            done = {vid for vid, r in store.rows.items() if r.get("status") in DONE_STATUSES}
+            todo = [v for v in variants if v.variant_id not in done]
+            summary.total, summary.skipped = len(variants), len(variants) - len(todo)
+            if summary.skipped:
+                log(f"resume: {summary.skipped} of {len(variants)} variants already done, skipped")
+            if todo:
+                with open_executor(workers, scheduler, client, out_dir, log) as ex:
+                    summary.executor = ex.description
+                    log(f"{study.name}: {len(todo)} variant(s) on {ex.description}")
+                    for k, raw in enumerate(ex.run(ctx.task(v) for v in todo), 1):
+                        row = store.add(flatten_row(raw, study, kinds))
+                        summary.executed += 1
+                        log(f"[{k}/{len(todo)}] {row['variant_id']} {row['status']:8s} "
+                            f"{row['wall_time_s']:6.2f} s  {_describe_row(row, study)}")
+                        if on_row is not None:
+                            on_row(row)
+    finally:
+        store.close()
+        summary.wall_time_s = time.perf_counter() - t0
+        for r in store.rows.values():
+            summary.statuses[r["status"]] = summary.statuses.get(r["status"], 0) + 1
+    return summary
+
+
+# ---------------------------------------------------------------------------------------------
+# Optimisation
+# ---------------------------------------------------------------------------------------------
+class _Optimisation:
+    """The objective of differential evolution over a study's parameters, evaluated in batches."""
+
+    def __init__(self, study: Study, ctx: _Context, store: ResultsStore, executor, kinds, on_row, log):
+        self.study, self.ctx, self.store, self.ex = study, ctx, store, executor
+        self.kinds, self.on_row, self.log = kinds, on_row, log
+        self.batch = 0
+        self.evaluations = 0
+        self.seen: set = set()
+        self.bounds, self.log_scale, self.integrality = [], [], []
+        for p in study.parameters:
+            lo, hi = (p.range if p.range else (p.low, p.high))
+            lo, hi = min(lo, hi), max(lo, hi)
+            logs = p.distribution == "log-uniform"
+            self.log_scale.append(logs)
+            self.bounds.append((math.log(lo), math.log(hi)) if logs else (lo, hi))
+            self.integrality.append(bool(p.integer) and not logs)
+
+    def params(self, x) -> dict:
+        out = {}
+        for p, xi, logs in zip(self.study.parameters, np.atleast_1d(x), self.log_scale):
+            v = math.exp(xi) if logs else float(xi)
+            out[p.path] = int(round(v)) if p.integer else v
+        return out
+
+    def value(self, row: dict, name: str):
+        v = row.get(f"param:{name}", row.get(f"metric:{name}"))
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else float("nan")
+
+    def energy(self, row: dict) -> tuple[float, bool]:
+        """(energy, feasible) of a row: see the module docstring."""
+        obj = self.study.objective
+        f = self.value(row, obj.metric)
+        if row["status"] != "ok" or not math.isfinite(f):
+            return FAILED_ENERGY, False
+        violation = 0.0
+        for c in obj.constraints:
+            v = self.value(row, c.metric)
+            if not math.isfinite(v):
+                return FAILED_ENERGY, False
+            for bound, excess in ((c.min, (c.min - v) if c.min is not None else 0.0),
+                                  (c.max, (v - c.max) if c.max is not None else 0.0)):
+                if excess > 0:
+                    violation += excess / max(abs(bound), 1e-12)
+        if violation > 0:
+            return INFEASIBLE * (1.0 + violation), False
+        return obj.sign * f, True
+
+    def evaluate(self, xs, batch: int) -> list:
+        variants = [make_variant(self.params(x)) for x in xs]
+        self.seen.update(v.variant_id for v in variants)
+        todo = {}
+        for v in variants:
+            r = self.store.rows.get(v.variant_id)
+            if (r is None or r.get("status") not in DONE_STATUSES) and v.variant_id not in todo:
+                todo[v.variant_id] = v
+        for raw in self.ex.run(self.ctx.task(v) for v in todo.values()):
+            row = flatten_row(raw, self.study, self.kinds, source="optimizer", batch=batch)
+            row["energy"], row["feasible"] = self.energy(row)
+            self.store.add(row)
+            self.evaluations += 1
+            self.log(f"[gen {batch} #{self.evaluations}] {row['variant_id']} {row['status']:8s} "
+                     f"energy {row['energy']:.6g}  {_describe_row(row, self.study)}")
+            if self.on_row is not None:
+                self.on_row(row)
+        energies = []
+        for v in variants:
+            row = self.store.rows[v.variant_id]
+            e, feasible = self.energy(row)  # rows from earlier runs get their energy here
+            row["energy"], row["feasible"] = e, feasible
+            energies.append(e)
+        return energies
+
+    def map(self, func, iterable) -> list:
+        """The ``workers=`` map of differential_evolution: one generation as one batch."""
+        energies = self.evaluate(list(iterable), self.batch)
+        self.batch += 1
+        return energies
+
+    def __call__(self, x) -> float:
+        return self.evaluate([x], -1)[0]
+
+
+def _optimise(study, ctx, store, summary, workers, scheduler, client, on_row, log) -> None:
+    from scipy.optimize import differential_evolution
+
+    cfg = study.objective.optimizer
+    _, kinds = result_columns(study)
+    with open_executor(workers, scheduler, client, ctx.out_dir, log) as ex:
+        summary.executor = ex.description
+        opt = _Optimisation(study, ctx, store, ex, kinds, on_row, log)
+        n = len(study.parameters)
+        log(f"{study.name}: differential evolution over {n} parameter(s), population "
+            f"{max(5, cfg.popsize * n)}, up to {cfg.maxiter} generations, on {ex.description}")
+        mutation = cfg.mutation[0] if len(cfg.mutation) == 1 else tuple(cfg.mutation)
+        res = differential_evolution(
+            opt, opt.bounds, workers=opt.map, updating="deferred", polish=False, maxiter=cfg.maxiter,
+            popsize=cfg.popsize, tol=cfg.tol, mutation=mutation,
+            recombination=cfg.recombination, init=cfg.init, rng=cfg.seed,
+            integrality=opt.integrality if any(opt.integrality) else None)
+    best = make_variant(opt.params(res.x))
+    row = store.rows.get(best.variant_id, {})
+    energy, feasible = opt.energy(row) if row else (float("nan"), False)
+    summary.optimum = {"variant_id": best.variant_id, "params": best.params, "energy": energy,
+                       "feasible": feasible, "objective": study.objective.metric,
+                       "objective_value": opt.value(row, study.objective.metric) if row else None,
+                       "sense": study.objective.sense, "nfev": int(res.nfev), "nit": int(res.nit),
+                       "evaluated_now": opt.evaluations, "message": str(res.message),
+                       "run_dir": row.get("run_dir", "")}
+    summary.total = len(opt.seen)
+    summary.executed = opt.evaluations
+    summary.skipped = len(opt.seen) - opt.evaluations
+    from .runner import write_json
+
+    write_json(ctx.out_dir / "optimum.json", summary.optimum)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------------------------
+def make_sweep_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="magdrake sweep", description="Run a design study: every variant an "
+                                "independent simulation, serially, on a local Dask cluster or on a scheduler.")
+    p.add_argument("study", nargs="?", help="bundled study name or study YAML path")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, metavar="N",
+                   help="local Dask cluster of N worker processes (default: one per core; 0: serial in this process)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need magdrake installed)")
+    p.add_argument("--out", help="results folder (default: sweeps/<study name>)")
+    p.add_argument("--resume", action="store_true", help="continue the results in --out, skipping finished variants")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="extra override of the base scenario for every variant (repeatable)")
+    p.add_argument("--no-plots", action="store_true", help="do not write plots/ at the end")
+    p.add_argument("--list", action="store_true", help="list the bundled studies")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    return p
+
+
+def sweep_main(argv=None) -> int:
+    """``magdrake sweep`` (``argv`` without the word 'sweep'); exit 0 when the sweep completed
+    (individual variants may have failed: they are rows), 2 on a user error, 130 on interrupt."""
+    from .scenario_io import ScenarioError
+
+    args = make_sweep_parser().parse_args(argv)
+    if args.list:
+        items = bundled_studies()
+        width = max((len(n) for n in items), default=0)
+        for name, desc in items.items():
+            print(f"{name.ljust(width)}  {desc}")
+        return 0
+    if not args.study:
+        print("magdrake sweep: error: name a study (or --list)", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.workers < 0:
+        print("magdrake sweep: error: --workers must be >= 0", file=sys.stderr)
+        return 2
+    log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    try:
+        study = load_study(args.study)
+        out = Path(args.out) if args.out else Path("sweeps") / study.name
+        summary = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                            extra_overrides=args.set, log=log)
+    except (SweepError, StudyError, ScenarioError, ValueError, FileNotFoundError, OSError) as exc:
+        print(f"magdrake sweep: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("magdrake sweep: interrupted; finished rows are in results.csv / results.parquet, "
+              "continue with --resume", file=sys.stderr)
+        return 130
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(summary.statuses.items()))
+    print(f"{study.name}: {summary.executed} run, {summary.skipped} skipped, {len(summary.statuses) and counts} "
+          f"in {summary.wall_time_s:.1f} s on {summary.executor or 'nothing (all done)'}")
+    if summary.optimum:
+        o = summary.optimum
+        print(f"  optimum: {o['variant_id']} {o['params']} -> {o['objective']} = {o['objective_value']} "
+              f"({'feasible' if o['feasible'] else 'INFEASIBLE'}; {o['nfev']} evaluations, {o['message']})")
+    if not args.no_plots:
+        try:
+            from .analysis.sweep_plots import write_sweep_plots
+
+            files = write_sweep_plots(load_results(out), study, out / "plots")
+            if files:
+                print(f"  plots: {', '.join(str(f) for f in files)}")
+        except Exception as exc:  # plots are a convenience; never fail a finished sweep over them
+            print(f"  (plots skipped: {type(exc).__name__}: {exc})")
+    print(f"results: {out / 'results.parquet'}, {out / 'results.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(sweep_main(sys.argv[1:]))

@@ -1,0 +1,328 @@
+"""Magnet-pose estimators as LeafSystems: ``DipoleEkfEstimator`` and ``DipoleLmEstimator``.
+
+Both wrap the pure-numpy trackers of :mod:`magdrake.models.tracking` (see ``docs/tracking.md``)
+for a magnet of known moment magnitude on the robot and a stationary sensor array, and share
+one port contract, so either (or a user's own estimator with the same ports) can replace
+:class:`~magdrake.systems.robot_pose.RobotPoses` in front of the controllers.
+
+At every update time ``t_k = offset + k / sample_rate`` (periodic unrestricted update; the
+default offset lies just after the sensor sample, so the new readings are seen) the estimator
+forms the background-corrected measurement and runs one step:
+
+    z = readings - background          (use case II: known actuator fields removed)
+    rows used: valid[i] = 1 and z finite (dead / NaN / saturated sensors are excluded)
+
+* ``DipoleEkfEstimator``: :class:`~magdrake.models.tracking.ekf.DipoleEkf`, state
+  ``[p, v, m_hat]`` (eq. 41), constant-velocity model (eqs. 43-49) with the actual period
+  ``dt = t_k - t_{k-1}`` from the context times, corrected Algorithm 1; starts from the
+  constructor's prior ``(x0, P0)`` at ``t0`` (never the true state).
+* ``DipoleLmEstimator``: :class:`~magdrake.models.tracking.lm.DipoleLmTracker`, per-sample
+  Levenberg-Marquardt warm-started from the last estimate (initial guess or multi-start in
+  ``bounds`` when there is none; a bounded multi-start retry when the warm start fails).
+
+Filter / warm-start state lives in the context (abstract state); the Python objects carry no
+hidden state between steps.
+
+Divergence events: when ``NIS > chi2.ppf(nis_probability, dof)`` for ``nis_consecutive``
+consecutive samples, ``events.add(t, "tracking", detail, once_key=...)`` is called once per
+episode (re-armed when NIS falls below the threshold; at most one event per simulated second).
+For a consistent estimator the false-alarm probability per sample is
+``(1 - nis_probability)^nis_consecutive`` (1e-9 with the defaults).
+
+Ports (identical for both)
+--------------------------
+Inputs:
+  - ``readings``: 3n, T, sensor frames (``MagneticSensorArray.readings``).
+  - ``valid``: n, 1.0 / 0.0 per sensor; if left unconnected every sensor counts as valid.
+  - ``background``: 3n, T, sensor frames, subtracted before estimation (connect
+    ``MagneticSensorArray.actuator_field``, or leave unconnected for zeros).
+Outputs (held between updates; before the first update: the prior / initial guess):
+  - ``poses``: 6, ``[p (m), m_hat]`` world frame, the ``RobotPoses`` format for one robot.
+  - ``covariance``: 25, row-major (5, 5) covariance of the tangent pose ``[dp, delta]``
+    (m, rad) with ``m_hat(delta) = normalize(m_hat + E delta)``, ``E = tangent_basis(m_hat)``.
+  - ``pose_covariance``: 36, row-major (6, 6) covariance of ``[p, m_hat]`` (ambient
+    coordinates, ``blkdiag(I, E) C blkdiag(I, E)^T``; rank 5).
+  - ``nis``: 2, ``[NIS, dof]`` of the last update (``[NaN, 0]`` when no row was usable).
+    EKF: ``NIS = nu^T S^-1 nu``, ``dof`` = used rows; LM: ``NIS = |r_w|^2``,
+    ``dof`` = used rows - 5.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from ..models.tracking.ekf import DipoleEkf
+from ..models.tracking.lm import DipoleLmTracker, LmResult
+from ..models.tracking.measurement import tangent_basis, valid_rows
+from ..models.tracking.sensors import SensorArray
+
+__all__ = ["DipoleEkfEstimator", "DipoleLmEstimator", "tangent_to_pose_covariance"]
+
+#: Default delay of the estimator update after the sensor sample, as a fraction of the period.
+_DEFAULT_DELAY = 1e-4
+
+
+def tangent_to_pose_covariance(C, direction) -> np.ndarray:
+    """(6, 6) covariance of ``[p, m_hat]`` from the (5, 5) tangent covariance ``C`` of
+    ``[dp, delta]``: ``T C T^T``, ``T = blkdiag(I_3, E)``, ``E = tangent_basis(direction)``."""
+    T = np.zeros((6, 5))
+    T[:3, :3] = np.eye(3)
+    T[3:, 3:] = tangent_basis(np.asarray(direction, float))
+    return T @ np.asarray(C, float) @ T.T
+
+
+def _sensor_layout(sensors):
+    """``(SensorArray, sensor offset or None)`` from a SensorArray or a MagneticSensorArray."""
+    if isinstance(sensors, SensorArray):
+        return sensors, None
+    arr = getattr(sensors, "sensors", None)
+    if isinstance(arr, SensorArray):
+        return arr, float(sensors.offset)
+    raise ValueError("sensors must be a SensorArray or a MagneticSensorArray, "
+                     f"got {type(sensors).__name__}")
+
+
+class _Immutable:
+    """Frozen state value: arrays are made read-only, so Drake's state clones may share it
+    (``deepcopy`` returns the object itself, which saves a deep copy per update)."""
+
+    def __post_init__(self):
+        for v in self.__dict__.values():
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+@dataclass(frozen=True)
+class _Out(_Immutable):
+    poses: np.ndarray        # (6,)
+    covariance: np.ndarray   # (25,)
+    pose_cov: np.ndarray     # (36,)
+    nis: np.ndarray          # (2,)
+    exceed_run: int = 0      # consecutive samples with NIS above threshold
+
+
+class _EstimatorBase(LeafSystem):
+    """Ports, timing, measurement assembly and NIS events shared by the estimators."""
+
+    def __init__(self, sensors, *, noise_std, sample_rate, offset, nis_probability,
+                 nis_consecutive, events, name):
+        super().__init__()
+        arr, sensor_offset = _sensor_layout(sensors)
+        self._array = arr
+        n = arr.n_sensors
+        self._n = n
+        self._noise_std = arr.noise_std if noise_std is None else noise_std
+        rate = arr.sample_rate if sample_rate is None else float(sample_rate)
+        if not (np.isfinite(rate) and rate > 0):
+            raise ValueError(f"sample_rate must be finite and > 0 (Hz), got {sample_rate}")
+        self._period = 1.0 / rate
+        if offset is None:
+            offset = (sensor_offset or 0.0) + _DEFAULT_DELAY * self._period
+        offset = float(offset)
+        if not (np.isfinite(offset) and offset >= 0):
+            raise ValueError(f"offset must be finite and >= 0 (s), got {offset}")
+        self._offset = offset
+        if not 0.0 < nis_probability < 1.0:
+            raise ValueError(f"nis_probability must be in (0, 1), got {nis_probability}")
+        self._nis_probability = float(nis_probability)
+        if int(nis_consecutive) != nis_consecutive or nis_consecutive < 1:
+            raise ValueError(f"nis_consecutive must be a positive integer, got {nis_consecutive}")
+        self._nis_consecutive = int(nis_consecutive)
+        self._events = events
+        self._name = name
+        self._readings = self.DeclareVectorInputPort("readings", 3 * n)
+        self._valid = self.DeclareVectorInputPort("valid", n)
+        self._background = self.DeclareVectorInputPort("background", 3 * n)
+
+    def _declare_outputs(self, state_value):
+        self._state = self.DeclareAbstractState(AbstractValue.Make(state_value))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, self._offset, self._update)
+        deps = {self.all_state_ticket()}
+        for port, size, attr in (("poses", 6, "poses"), ("covariance", 25, "covariance"),
+                                 ("pose_covariance", 36, "pose_cov"), ("nis", 2, "nis")):
+            self.DeclareVectorOutputPort(
+                port, size, lambda c, o, a=attr: o.SetFromVector(getattr(self._value(c).out, a)),
+                prerequisites_of_calc=deps)
+
+    # ------------------------------------------------------------------ accessors
+    @property
+    def period(self) -> float:
+        """Update period (s)."""
+        return self._period
+
+    @property
+    def offset(self) -> float:
+        """Time of the first update (s)."""
+        return self._offset
+
+    @property
+    def n_sensors(self) -> int:
+        return self._n
+
+    def _value(self, context):
+        return context.get_abstract_state(self._state).get_value()
+
+    # ------------------------------------------------------------------ shared step parts
+    def _measurement(self, context):
+        """Background-corrected readings (3n,) and the per-sensor validity mask (n,) bool."""
+        z = np.array(self._readings.Eval(context), float)
+        if self._background.HasValue(context):
+            z = z - np.asarray(self._background.Eval(context), float)
+        if self._valid.HasValue(context):
+            mask = np.asarray(self._valid.Eval(context), float) > 0.5
+        else:
+            mask = np.ones(self._n, bool)
+        return z, mask
+
+    def _nis_event(self, t, nis, dof, threshold, exceeded, prev_run) -> int:
+        """Update the exceedance run length and raise one "tracking" event per episode."""
+        run = prev_run + 1 if exceeded else 0
+        if run == self._nis_consecutive and self._events is not None:
+            self._events.add(
+                t, "tracking",
+                f"{self._name}: NIS {nis:.4g} above the chi-square threshold {threshold:.4g} "
+                f"(dof {dof}, p = {self._nis_probability}) for {run} consecutive samples: "
+                "the estimate is inconsistent with the readings (divergence, outlier or "
+                "unmodelled field)", once_key=f"nis:{self._name}:{int(t)}")
+        return run
+
+
+# ====================================================================================== EKF
+@dataclass(frozen=True)
+class _EkfState(_Immutable):
+    x: np.ndarray
+    P: np.ndarray
+    t: float
+    out: _Out
+
+
+class DipoleEkfEstimator(_EstimatorBase):
+    """EKF magnet-pose estimator (state ``[p, v, m_hat]``), see the module docstring.
+
+    ``sensors``: a ``SensorArray`` or a ``MagneticSensorArray`` (layout, orientations, noise and
+    rate taken from it); ``moment_magnitude`` A m^2; prior ``x0`` (9,), ``P0`` (9, 9) (e.g. from
+    :func:`~magdrake.models.tracking.ekf.dipole_prior`) at time ``t0`` s; ``sigma_a`` m/s^2 and
+    ``sigma_omega`` rad/s process noise (scalar or (3,)); ``noise_std`` T assumed sensor noise
+    (default: the array's; must be > 0); ``sample_rate`` Hz (default: the array's);
+    ``offset`` s (default: sensor offset + 1e-4 period); ``nis_probability``,
+    ``nis_consecutive``, ``events`` (object with ``add(time, kind, detail, once_key=None)``),
+    ``name`` (used in event texts).
+    """
+
+    def __init__(self, sensors, moment_magnitude, x0, P0, *, sigma_a, sigma_omega, noise_std=None,
+                 sample_rate=None, offset=None, t0=0.0, nis_probability=0.999, nis_consecutive=3,
+                 events=None, name="ekf"):
+        super().__init__(sensors, noise_std=noise_std, sample_rate=sample_rate, offset=offset,
+                         nis_probability=nis_probability, nis_consecutive=nis_consecutive,
+                         events=events, name=name)
+        arr = self._array
+        self._ekf = DipoleEkf(arr.positions, moment_magnitude, x0, P0,
+                              sensor_orientations=arr.orientations, noise_std=self._noise_std,
+                              sigma_a=sigma_a, sigma_omega=sigma_omega, t0=t0,
+                              nis_probability=nis_probability)
+        e = self._ekf
+        self._declare_outputs(_EkfState(e.x.copy(), e.P.copy(), e.t,
+                                        self._outputs(e.x, e.P, np.nan, 0)))
+
+    @staticmethod
+    def _outputs(x, P, nis, dof, run=0) -> _Out:
+        idx = [0, 1, 2, 6, 7, 8]
+        pose_cov = P[np.ix_(idx, idx)]
+        T = np.zeros((6, 5))
+        T[:3, :3] = np.eye(3)
+        T[3:, 3:] = tangent_basis(x[6:])
+        C = T.T @ pose_cov @ T
+        return _Out(np.concatenate([x[:3], x[6:]]), C.reshape(-1), pose_cov.reshape(-1),
+                    np.array([nis, float(dof)]), run)
+
+    def _update(self, context, state):
+        s = self._value(context)
+        z, mask = self._measurement(context)
+        ekf = self._ekf
+        ekf.x, ekf.P, ekf.t = s.x.copy(), s.P.copy(), s.t
+        t = context.get_time()
+        res = ekf.step(z, t, mask=mask)
+        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
+        out = self._outputs(ekf.x, ekf.P, res.nis, res.dof, run)
+        state.get_mutable_abstract_state(self._state).set_value(
+            _EkfState(ekf.x.copy(), ekf.P.copy(), ekf.t, out))
+
+
+# ======================================================================================= LM
+@dataclass(frozen=True)
+class _LmState(_Immutable):
+    last: Optional[LmResult]
+    k: int
+    out: _Out
+
+
+class DipoleLmEstimator(_EstimatorBase):
+    """Per-sample Levenberg-Marquardt magnet-pose estimator, see the module docstring.
+
+    ``sensors``: a ``SensorArray`` or ``MagneticSensorArray``; ``moment_magnitude`` A m^2;
+    ``initial_position`` (3,) m and ``initial_direction`` (3,) (first warm start) and/or
+    ``bounds`` ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]`` m (multi-start when there is no
+    estimate yet, and the retry box when a warm start fails); ``n_starts``, ``start_method``
+    ("random" | "grid"), ``seed`` (multi-start draws, sample ``k`` uses
+    ``default_rng([seed, k])``), ``restart_on_failure``; ``noise_std``, ``sample_rate``,
+    ``offset``, ``nis_probability``, ``nis_consecutive``, ``events``, ``name`` as for the EKF;
+    ``lm_options``: ``max_iterations`` (50), ``ftol``, ``xtol``, ``gtol`` (1e-10), ``lambda0``.
+    With fewer than 5 usable rows the last estimate is held and ``nis`` is ``[NaN, 0]``.
+    """
+
+    def __init__(self, sensors, moment_magnitude, *, initial_position=None, initial_direction=None,
+                 bounds=None, noise_std=None, sample_rate=None, offset=None, n_starts=8,
+                 start_method="random", seed=0, restart_on_failure=True, nis_probability=0.999,
+                 nis_consecutive=3, events=None, name="lm", **lm_options):
+        super().__init__(sensors, noise_std=noise_std, sample_rate=sample_rate, offset=offset,
+                         nis_probability=nis_probability, nis_consecutive=nis_consecutive,
+                         events=events, name=name)
+        if initial_position is None and bounds is None:
+            raise ValueError("DipoleLmEstimator needs initial_position/initial_direction or bounds")
+        seed = int(seed)
+        if seed < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed}")
+        self._seed = seed
+        arr = self._array
+        self._tracker = DipoleLmTracker(
+            arr.positions, moment_magnitude, noise_std=self._noise_std,
+            sensor_orientations=arr.orientations, bounds=bounds, initial_position=initial_position,
+            initial_direction=initial_direction, n_starts=n_starts, start_method=start_method,
+            seed=seed, restart_on_failure=restart_on_failure, nis_probability=nis_probability,
+            **lm_options)
+        if initial_position is not None:
+            p0, m0 = self._tracker._initial
+            pose0 = np.concatenate([p0, m0])
+        else:
+            b = np.asarray(bounds, float)
+            pose0 = np.concatenate([0.5 * (b[0] + b[1]), [0.0, 0.0, 1.0]])
+        nan5 = np.full((5, 5), np.nan)
+        self._declare_outputs(_LmState(None, 0, _Out(pose0, nan5.reshape(-1), np.full(36, np.nan),
+                                                     np.array([np.nan, 0.0]))))
+
+    def _update(self, context, state):
+        s = self._value(context)
+        z, mask = self._measurement(context)
+        t = context.get_time()
+        tr = self._tracker
+        tr.last = s.last
+        tr.rng = np.random.default_rng([self._seed, s.k])
+        res = None
+        if int(valid_rows(z, mask).sum()) >= 5:  # else too few usable rows: hold the last estimate
+            res = tr.step(z, t, mask=mask)
+        if res is None or not (np.all(np.isfinite(res.position)) and np.all(np.isfinite(res.orientation))):
+            out = _Out(s.out.poses, s.out.covariance, s.out.pose_cov, np.array([np.nan, 0.0]), 0)
+            state.get_mutable_abstract_state(self._state).set_value(_LmState(s.last, s.k + 1, out))
+            return
+        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
+        C = res.covariance
+        out = _Out(res.pose, C.reshape(-1), tangent_to_pose_covariance(C, res.orientation).reshape(-1),
+                   np.array([res.nis, float(res.dof)]), run)
+        state.get_mutable_abstract_state(self._state).set_value(_LmState(res, s.k + 1, out))

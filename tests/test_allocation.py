@@ -396,3 +396,31 @@ def test_permanent_magnet_validation():
         alloc.step(np.zeros(6), p, m, J, P_CAPSULE, M_CAPSULE, np.r_[1, 0, 0, 0, 0, 0], 0.0)
     with pytest.raises(ValueError, match="mode"):
         PermanentMagnetAllocator(mode="bhat_field")
+
+
+def test_magnets_closer_than_the_minimum_distance_are_pushed_apart():
+    # Two synthetic magnets 4 cm apart steering one capsule each; with a 10 cm minimum distance
+    # the separation rows drive them apart (measured independently from the kinematics) and
+    # the magnetic targets stay met to first order when the task has spare joints.
+    pr = np.array([[-0.04, 0.0, 0.0], [0.04, 0.0, 0.0]])
+    mr = np.array([[0.126, 0.0, 0.0], [0.0, 0.126, 0.0]])
+    q = np.r_[0.3, -0.2, 0.1, -0.02, 0.0, 0.13, -0.2, 0.3, 0.0, 0.02, 0.0, 0.13]
+    p, m, _ = _two_arm_kinematics(q)
+    targets = []
+    for j in range(2):
+        B = _magpy_B(m, p, pr[j])
+        targets.append(np.r_[B / np.linalg.norm(B), _magpy_force(m, p, pr[j], mr[j])])
+    targets = np.array(targets)
+    d0 = np.linalg.norm(p[0] - p[1])
+    plain = PermanentMagnetAllocator(mode="bhat_force", max_joint_speed=0.05)
+    res0 = plain.step(q, *_two_arm_kinematics(q), pr, mr, targets, 1.0)
+    # targets met (to the finite-difference accuracy of the magpylib force): nothing moves
+    assert np.max(np.abs(res0.dq)) < 1e-6
+    sep = PermanentMagnetAllocator(mode="bhat_force", max_joint_speed=0.05, min_magnet_distance=0.10)
+    for _ in range(40):
+        res = sep.step(q, *_two_arm_kinematics(q), pr, mr, targets, 1.0)
+        q = res.q_new
+    p1, _, _ = _two_arm_kinematics(q)
+    assert np.linalg.norm(p1[0] - p1[1]) > d0 + 0.03
+    # 12 joints for 10 magnetic rows + 1 separation row: the headings stay close to their targets
+    assert np.max(res.heading_error) < 0.05

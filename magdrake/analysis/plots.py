@@ -34,6 +34,18 @@ UNITS = {"m": "m", "mps": "m/s", "T": "T", "N": "N", "Nm": "N m", "A": "A", "rad
 _PREFIXES = [(1.0, ""), (1e3, "m"), (1e6, "µ"), (1e9, "n")]
 
 
+def _needs_rows(fn):
+    """Figures of a run with no logged row are None (nothing to draw)."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(run, *args, **kwargs):
+        run = as_run(run)
+        return fn(run, *args, **kwargs) if len(run.timeseries) else None
+
+    return wrapper
+
+
 def _new_figure(w: float, h: float) -> Figure:
     fig = Figure(figsize=(w, h), layout="constrained")
     FigureCanvasAgg(fig)
@@ -104,6 +116,12 @@ def _robot_colors(robots):
     return {r: f"C{i % 10}" for i, r in enumerate(robots)}
 
 
+def _is_point(p: np.ndarray) -> bool:
+    q = p[np.all(np.isfinite(p), axis=1)]
+    return len(q) > 0 and float(np.max(np.ptp(q, axis=0))) < 1e-9
+
+
+@_needs_rows
 def plot_trajectory(run) -> Figure | None:
     """3-D trajectory (left) and top view x-y (right), desired (dashed), true (solid) and
     estimated (dotted) per robot, in mm; start (o) and end (x) of the true path marked."""
@@ -125,6 +143,10 @@ def plot_trajectory(run) -> Figure | None:
             allpts.append(p)
             lab = f"{r} {kind}" if len(robots) > 1 else kind
             col = "0.25" if (kind == "desired" and len(robots) == 1) else colors[r]
+            if kind == "desired" and _is_point(p):  # a hold: one point, drawn as a star
+                ax3.plot(p[:1, 0], p[:1, 1], p[:1, 2], "*", color=col, ms=12, label=lab + " (hold)")
+                ax2.plot(p[:1, 0], p[:1, 1], "*", color=col, ms=12, label=lab + " (hold)")
+                continue
             ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=col, label=lab, **KIND_STYLE[kind])
             ax2.plot(p[:, 0], p[:, 1], color=col, label=lab, **KIND_STYLE[kind])
         p = run.position(r, "true") * MM
@@ -164,6 +186,7 @@ def _error_frames(run: RunData):
     return out
 
 
+@_needs_rows
 def plot_errors(run) -> Figure | None:
     """Position error per axis and Euclidean (mm) and orientation error (deg) over time, for
     control (eq. 2) and tracking (eq. 1) where logged; titles give RMS and max (eq. 3)."""
@@ -212,6 +235,7 @@ def _arm_magnet_columns(run: RunData, arm: str):
     return run.vector_columns(arm, "magnet_", "_m")
 
 
+@_needs_rows
 def plot_actuators(run) -> Figure | None:
     """Actuator commands over time: coil currents (A) per actuator; per arm the joint angles
     (deg), the actuating-magnet position (m) and the manipulability when logged."""
@@ -280,6 +304,7 @@ def _vector_panel(ax, t, vals, unit, sym, title, scale=None):
     _time_axis(ax, xlabel=False)
 
 
+@_needs_rows
 def plot_field_force(run) -> Figure | None:
     """Field (T), force (N) and torque (N m) at each robot magnet over time, components and
     magnitude, with an SI prefix chosen from the data."""
@@ -309,6 +334,7 @@ def contact_columns(run: RunData, robot: str) -> list[str] | None:
     return None
 
 
+@_needs_rows
 def plot_contact(run) -> Figure | None:
     """Contact force on each robot (``<r>.contact_force_x_N``..) over time, when logged."""
     run = as_run(run)
@@ -343,6 +369,7 @@ def _used_columns(run: RunData) -> set[str]:
     return used
 
 
+@_needs_rows
 def plot_other_signals(run, max_panels: int = 8) -> Figure | None:
     """Every logged column no other figure shows (velocities, controller diagnostics, rod
     signals..), one panel per (owner, unit), at most ``max_panels``."""
@@ -416,11 +443,13 @@ def save_plots(run, out_dir=None, names: Sequence[str] | None = None, dpi: int =
 # Several runs overlaid
 # ---------------------------------------------------------------------------------------------
 def _runs_and_labels(runs, labels):
+    """Runs and labels, leaving out runs with no logged row."""
     runs = [as_run(r) for r in runs]
     labels = list(labels) if labels is not None else unique_labels(runs)
     if len(labels) != len(runs):
         raise ValueError(f"labels: expected {len(runs)} labels, got {len(labels)}")
-    return runs, labels
+    keep = [i for i, r in enumerate(runs) if len(r.timeseries)]
+    return [runs[i] for i in keep], [labels[i] for i in keep]
 
 
 def _common_robots(runs):
@@ -432,7 +461,7 @@ def compare_trajectory(runs, labels=None) -> Figure | None:
     """True paths of several runs overlaid (solid, one colour per run) with their desired
     paths (dashed; drawn once in black when all runs share it), 3-D and top view, in mm."""
     runs, labels = _runs_and_labels(runs, labels)
-    robots = _common_robots(runs)
+    robots = _common_robots(runs) if runs else []
     if not robots:
         return None
     fig = _new_figure(12.5, 5.6)
@@ -475,6 +504,7 @@ def compare_trajectory(runs, labels=None) -> Figure | None:
     ax2.set_aspect("equal", adjustable="datalim")
     ax2.grid(True, alpha=0.3)
     _legend(ax2)
+    ax3.legend(loc="upper left", fontsize=7)
     fig.suptitle("comparison: trajectories", fontsize=12)
     return fig
 
@@ -568,7 +598,7 @@ def compare_metrics(runs, labels=None) -> Figure | None:
 def compare_field_force(runs, labels=None) -> Figure | None:
     """|B| and |F| at each common robot's magnet of several runs overlaid (SI prefix from data)."""
     runs, labels = _runs_and_labels(runs, labels)
-    robots = _common_robots(runs)
+    robots = _common_robots(runs) if runs else []
     rows = []
     for r in robots:
         for stem, unit, u, sym, title in _FIELD_ROWS[:2]:

@@ -133,7 +133,8 @@ def summarize_errors(frame: pd.DataFrame) -> dict:
 
 def error_summary(run, robots: Sequence[str] | None = None, kinds: Iterable[str] = ERROR_KINDS,
                   time_range=None) -> pd.DataFrame:
-    """Eqs. 1-3 summary: one row per (robot, kind) that has a reference, columns
+    """Eqs. 1-3 summary: one row per (robot, kind) that has a reference and at least one valid
+    sample, columns
     :data:`SUMMARY_COLUMNS` (m, deg).  Index: MultiIndex ``(robot, kind)``; empty frame (same
     columns) when nothing is comparable (an open-loop run without trajectory)."""
     run = as_run(run)
@@ -141,7 +142,7 @@ def error_summary(run, robots: Sequence[str] | None = None, kinds: Iterable[str]
     for r in (robots if robots is not None else run.robots()):
         for k in kinds:
             f = error_frame(run, r, k, time_range)
-            if f is None:
+            if f is None or not len(f):
                 continue
             rows.append(summarize_errors(f))
             index.append((r, k))

@@ -492,6 +492,8 @@ def _check_study(study: Study, base_dir, errors: list) -> None:
             resolve_parameter_field(base_tree, p.path)
         except ValueError as exc:
             errors.append(f"parameters[{i}].path: {exc}")
+        if study.objective is not None:
+            continue  # the optimiser draws the values; the checks below are for the design
         if study.sampling.method == "grid" and p.kind() == "distribution":
             errors.append(f"parameters[{i}]: grid sampling needs values or a range with num; "
                           f"use sampling.method random or lhs for a distribution")

@@ -283,7 +283,7 @@ def _csv_text(value) -> str:
 
 def _decode(text: str, kind: str):
     if text == "":
-        return float("nan") if kind == "float" else None
+        return {"float": float("nan"), "str": ""}.get(kind)
     if kind == "float":
         return float(text)
     if kind == "int":
@@ -331,8 +331,8 @@ class ResultsStore:
                     self.rows[row["variant_id"]] = row
         return self.rows
 
-    def open(self) -> None:
-        """Start the journal (rewritten compactly from the loaded rows) for appending."""
+    def _write_csv(self) -> None:
+        """The journal rewritten compactly (one row per variant), replaced atomically."""
         tmp = self.csv_path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
@@ -340,6 +340,10 @@ class ResultsStore:
             for row in self.rows.values():
                 w.writerow([_csv_text(row.get(c)) for c in self.columns])
         tmp.replace(self.csv_path)
+
+    def open(self) -> None:
+        """Start the journal (compacted from the loaded rows) for appending."""
+        self._write_csv()
         self._fh = open(self.csv_path, "a", newline="")
         self._writer = csv.writer(self._fh)
         self.write_parquet()
@@ -382,6 +386,7 @@ class ResultsStore:
         if self._fh is not None:
             self._fh.close()
             self._fh = None
+            self._write_csv()  # re-run variants (crashed before) leave one row each
             self.write_parquet()
 
 

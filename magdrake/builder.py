@@ -175,9 +175,18 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
 
     robots: dict[str, CapsuleHandle] = {}
     for r in s.robots:
-        robots[r.name] = add_capsule(plant, r, friction=s.environment.friction,
-                                     stiffness=s.environment.contact_stiffness,
-                                     dissipation=s.environment.hunt_crossley_dissipation)
+        if isinstance(r, sc.CapsuleRobot):
+            robots[r.name] = add_capsule(plant, r, friction=s.environment.friction,
+                                         stiffness=s.environment.contact_stiffness,
+                                         dissipation=s.environment.hunt_crossley_dissipation)
+    rod_setup = None
+    if any(isinstance(r, sc.ContinuumRobot) for r in s.robots):
+        from . import rod_builder  # continuum robots: plant, control and logging hooks
+
+        try:
+            rod_setup = rod_builder.add_rods(plant, scene_graph, s)
+        except ValueError as exc:
+            raise BuildError(str(exc)) from None
     arms = {}
     for i, a in enumerate(s.actuators):
         if isinstance(a, sc.RobotArmMagnet):
@@ -221,6 +230,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             open_loop[a.name] = np.asarray(a.currents, float) if a.currents else np.zeros(src.n_inputs)
 
     magnets = [RobotMagnet(name, h.body.index(), h.moment_B) for name, h in robots.items()]
+    if rod_setup is not None:
+        magnets += list(rod_setup.magnets)
     wrench = builder.AddSystem(MagneticWrench(magnets, bindings))
     wrench.set_name("magnetic_wrench")
     builder.Connect(plant.get_body_poses_output_port(), wrench.get_input_port(0))
@@ -365,6 +376,18 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         command_ports[hm[0].name] = roll.GetOutputPort("currents")
         handles["controller"] = roll
 
+    rod_wiring = None
+    if rod_setup is not None:
+        rod_wiring = rod_builder.connect_rods(builder, plant, s, rod_setup, wrench=wrench,
+                                              current_sources=current_sources, arms=arms, events=events,
+                                              out_dir=Path(out_dir))
+        for name, port in rod_wiring.command_ports.items():
+            if name in command_ports:
+                raise BuildError(f"actuators: '{name}' is driven by both the capsule and the rod controller")
+            command_ports[name] = port
+        arm_cmd_ports.update(rod_wiring.arm_command_ports)
+        handles["rods"] = rod_wiring
+
     for name, u in open_loop.items():
         if name not in command_ports:
             src = builder.AddSystem(ConstantVectorSource(u))
@@ -399,6 +422,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
     groups.append(("magnet_force", [f"{n}.force_{c}_N" for n in mnames for c in "xyz"]))
     groups.append(("magnet_torque", [f"{n}.torque_{c}_Nm" for n in mnames for c in "xyz"]))
     extra = []
+    if rod_wiring is not None:
+        extra += list(rod_wiring.log_groups)
     for name, port in command_ports.items():
         src = current_sources[name]
         extra.append((f"cmd_{name}", [f"{name}.{n}_A" for n in src.input_names], port))
@@ -446,3 +471,7 @@ def set_initial_conditions(sim: Simulation, root_context) -> None:
         sim.plant.SetFreeBodyPose(plant_context, h.body, pose_to_transform(h.config.initial_pose))
     for n, a in sim.arms.items():
         a.set_positions(plant_context, sim.arm_q0[n])
+    if "rods" in sim.handles:
+        from . import rod_builder
+
+        rod_builder.set_rod_initial_conditions(sim, plant_context)

@@ -3,6 +3,8 @@
   magdrake list                               bundled scenarios, one line each
   magdrake check SCENARIO [--set k=v ...]     validate without running
   magdrake run [SCENARIO] [--out DIR] [--set k=v ...] [--duration S] [--meshcat]
+  magdrake report RUN_DIR [RUN_DIR ...] [--out FILE]
+  magdrake export RUN_DIR --format parquet|csv [--out PATH]
   magdrake anatomy inspect FILE [--scale S] [--unit mm]
   magdrake anatomy centerline FILE [--scale S] [--unit mm] --out FILE.csv
   magdrake anatomy generate NAME|all --out DIR
@@ -120,6 +122,23 @@ def _cmd_anatomy(args) -> int:
     return 0
 
 
+def _cmd_report(args) -> int:
+    from .analysis.report import write_report
+
+    path = write_report(args.run_dirs, out=args.out, embed_images=not args.link_images)
+    print(f"report: {path}")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from .analysis.run_data import export_run
+
+    files = export_run(args.run_dir, format=args.format, out=args.out)
+    for name, path in files.items():
+        print(f"{name}: {path}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="magdrake", description="Simulate magnetically navigated medical robots.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -139,6 +158,18 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     r.set_defaults(func=_cmd_run)
+
+    rp = sub.add_parser("report", help="write report.html for a run, or a comparison of several runs")
+    rp.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    rp.add_argument("--out", help="HTML file to write (default: in the run folder / the runs' parent)")
+    rp.add_argument("--link-images", action="store_true", help="link the PNGs instead of embedding them")
+    rp.set_defaults(func=_cmd_report)
+
+    ex = sub.add_parser("export", help="export a run's time series, errors and events")
+    ex.add_argument("run_dir")
+    ex.add_argument("--format", choices=["parquet", "csv"], default="parquet")
+    ex.add_argument("--out", help="file (.parquet/.csv: time series only) or folder (default: RUN_DIR/export)")
+    ex.set_defaults(func=_cmd_export)
 
     a = sub.add_parser("anatomy", help="inspect, extract centerlines of, or generate anatomies")
     asub = a.add_subparsers(dest="anatomy_command", required=True)

@@ -81,6 +81,10 @@ def compute_metrics(sim, data: np.ndarray) -> dict:
         if len(data):
             entry["final_position_m"] = data[-1, [cols[f"{name}.{k}"] for k in ("x_m", "y_m", "z_m")]].tolist()
         out[name] = entry
+    if "rods" in sim.handles:
+        from .rod_builder import rod_metrics
+
+        out.update(rod_metrics(sim, data, sim.logger.columns))
     return out
 
 

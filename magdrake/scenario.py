@@ -18,6 +18,8 @@ import dataclasses as dc
 from dataclasses import dataclass, field
 from typing import List, Optional, Union
 
+from .rod_config import RodControlConfig
+
 
 def _f(default, unit: str = "", doc: str = "", **checks):
     """A dataclass field with a default value and validation metadata."""
@@ -93,7 +95,51 @@ class CapsuleRobot:
     angular_drag: float = _f(0.0, "N*m*s", "rotational viscous drag: T = -c w", min=0.0)
 
 
-RobotConfig = Union[CapsuleRobot]
+@dataclass
+class RodMagnet:
+    """A magnetised segment of a continuum robot at arc length s from the proximal end."""
+
+    arc_length: float = _f(0.3, "m", "position along the rod from its proximal end", min=0.0)
+    moment: float = _f(0.025, "A*m^2", "dipole moment magnitude, along the rod axis", min=0.0)
+    name: str = _f("", "", "magnet name ('' = automatic)")
+
+
+@dataclass
+class ContinuumRobot:
+    """A magnetic continuum robot (catheter, bronchoscope): a tube discretised into segments.
+
+    Physics in ``models.rod`` / ``plant.continuum_robot``; control and scenario wiring in
+    ``magdrake.rod_builder``.
+    """
+
+    name: str = _f("catheter", "", "unique robot name")
+    length: float = _f(0.3, "m", "total length", gt=0.0)
+    outer_diameter: float = _f(1.5e-3, "m", "tube outer diameter", gt=0.0)
+    inner_diameter: float = _f(1.0e-3, "m", "tube inner diameter (0: solid)", min=0.0)
+    youngs_modulus: float = _f(120e6, "Pa", "Young's modulus", gt=0.0)
+    poisson_ratio: float = _f(0.45, "", "Poisson ratio (torsion stiffness)", gt=-1.0, lt=0.5)
+    density: float = _f(1100.0, "kg/m^3", "material density", gt=0.0)
+    n_segments: int = _f(20, "", "number of elastic joints (0: from segment_length)", min=0)
+    segment_length: float = _f(0.0, "m", "target segment length when n_segments is 0", min=0.0)
+    torsion: bool = _f(False, "", "add a torsion degree of freedom per joint")
+    damping_ratio: float = _f(0.5, "", "damping ratio of the first bending mode", min=0.0)
+    tip_magnet_moment: float = _f(0.025, "A*m^2", "tip magnet moment along the rod axis (0: none)", min=0.0)
+    magnets: List[RodMagnet] = field(default_factory=list)
+    entry_pose: Pose = field(default_factory=Pose)
+    initial_insertion: float = _f(0.0, "m", "initial advance of the proximal end beyond the entry", min=0.0)
+
+    def validate(self):
+        out = []
+        if self.inner_diameter >= self.outer_diameter:
+            out.append(f"inner_diameter: must be < outer_diameter ({self.outer_diameter} m), got {self.inner_diameter}")
+        if self.n_segments == 1:
+            out.append("n_segments: must be >= 2 (or 0 to use segment_length), got 1")
+        if self.n_segments == 0 and self.segment_length <= 0:
+            out.append("segment_length: must be > 0 when n_segments is 0")
+        return out
+
+
+RobotConfig = Union[CapsuleRobot, ContinuumRobot]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,6 +295,7 @@ class Scenario:
     sensors: List[str] = field(default_factory=list)
     trajectories: List[TrajectoryConfig] = field(default_factory=list)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    rod_control: RodControlConfig = field(default_factory=RodControlConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     outputs: OutputsConfig = field(default_factory=OutputsConfig)
 

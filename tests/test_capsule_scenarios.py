@@ -85,3 +85,34 @@ def test_leaving_the_workspace_is_an_event(tmp_path):
     m, _ = _run("case3_single_arm", tmp_path, ["simulation.duration=0.2", "simulation.workspace_radius=0.05"])
     ws = [e for e in m["events"] if e["kind"] == "workspace"]
     assert ws and "left the workspace" in ws[0]["detail"]
+
+
+def _axis_sequence(df, robot, threshold=0.9, min_samples=25):
+    """The capsule long axis as a sequence of dominant world axes ('x' / 'y'), debounced."""
+    ax = df[[f"{robot}.axis_x", f"{robot}.axis_y"]].abs().values
+    labels = np.where(ax[:, 0] > threshold, "x", np.where(ax[:, 1] > threshold, "y", ""))
+    seq, run, cur = [], 0, ""
+    for lab in labels:
+        if lab == cur:
+            run += 1
+        else:
+            cur, run = lab, 1
+        if cur and run == min_samples and (not seq or seq[-1] != cur):
+            seq.append(cur)
+    return seq
+
+
+@pytest.mark.slow
+def test_validation2_rolls_around_the_square_wave_turning_at_each_vertex(tmp_path):
+    m, df = _run("validation2_capsule_hm_coils", tmp_path)
+    r = m["robots"]["capsule"]
+    assert m["status"] == "ok" and r["trajectory_completed"]
+    # Square wave of 20 mm sides: +y, +x, -y, +x, from (0, 0) to (0.04, 0).
+    end = np.array(r["final_position_m"][:2])
+    assert np.linalg.norm(end - [0.04, 0.0]) < 5e-3, end
+    assert df["capsule.y_m"].max() > 0.018 and df["capsule.x_m"].max() > 0.038
+    # Rolling about its long axis, the capsule moves perpendicular to it: the axis lies along x
+    # on the +-y sides and along y on the +x sides, so it turns by 90 deg at every vertex.
+    assert _axis_sequence(df, "capsule") == ["x", "y", "x", "y"]
+    # The capsule rolls (stays on the tissue) rather than being dragged or lifted.
+    assert df["capsule.z_m"].between(0.005, 0.008).all()

@@ -34,6 +34,7 @@ class _State:
     phi: float
     axis: np.ndarray
     currents: np.ndarray
+    corner: np.ndarray | None = None  # target rotation axis of a corner being turned
 
 
 class RollingFieldController(LeafSystem):
@@ -53,7 +54,7 @@ class RollingFieldController(LeafSystem):
         self._turn = float(max_turn_rate)
         self._lookahead = float(lookahead)
         self._corner = np.radians(15.0)
-        self._min_speed = 0.002
+        self._corner_rate = 0.5 * np.pi  # rad/s: field brought horizontal within ~1 s at a corner
         self._tolerance = float(tolerance)
         self._events = events
         self._name = name
@@ -101,21 +102,28 @@ class RollingFieldController(LeafSystem):
         # corner) is made in place: rolling stops with the field horizontal (phi = pi/2 mod pi),
         # where turning the rotation axis yaws the capsule's moment, and resumes once aligned.
         ang = np.arctan2(np.cross(s.axis, target_axis) @ n, s.axis @ target_axis)
-        if abs(ang) > 0.5 * np.pi:
-            # The capsule's long axis is a line: reverse the rotation sense instead of turning
-            # 180 deg (a -> -a, phi -> -phi leaves the field unchanged).
-            s.axis = -s.axis
-            s.phi = -s.phi
-            ang = np.arctan2(np.cross(s.axis, target_axis) @ n, s.axis @ target_axis)
-        if abs(ang) > self._corner:
-            omega = max(v_ref, self._min_speed) / self._r
+        if s.corner is None and abs(ang) > self._corner:
+            if abs(ang) > 0.6 * np.pi:
+                # The capsule's long axis is a line: reverse the rotation sense instead of turning
+                # by more than 90 deg (a -> -a, phi -> -phi leaves the field unchanged).
+                s.axis = -s.axis
+                s.phi = -s.phi
+                ang = np.arctan2(np.cross(s.axis, target_axis) @ n, s.axis @ target_axis)
+            if abs(ang) > self._corner:
+                s.corner = target_axis  # held until the turn is done (no chattering at corners)
+        if s.corner is not None:
+            ang = np.arctan2(np.cross(s.axis, s.corner) @ n, s.axis @ s.corner)
+            omega = max(v_ref / self._r, self._corner_rate)
             target_phi = np.pi * np.floor(s.phi / np.pi) + 0.5 * np.pi
             if target_phi < s.phi - 1e-9:
                 target_phi += np.pi
-            s.phi = min(s.phi + omega * self._period, target_phi)
-            if abs(np.cos(s.phi)) < 0.2:
+            if abs(np.cos(s.phi)) < 0.2:  # field (nearly) horizontal: yaw the capsule
                 step = np.clip(ang, -self._turn * self._period, self._turn * self._period)
                 s.axis = self._rotate(s.axis, n, step)
+                if abs(ang - step) < np.radians(2.0):
+                    s.corner = None
+            else:
+                s.phi = min(s.phi + omega * self._period, target_phi)
         else:
             step = np.clip(ang, -self._turn * self._period, self._turn * self._period)
             s.axis = self._rotate(s.axis, n, step)

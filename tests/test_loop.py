@@ -238,3 +238,23 @@ def test_property_matches_magpylib(rho, z, phi, ax, radius):
     B = loop_field(C, axis, radius, 1.0, x)
     Bm = magpy_loop(C, axis / np.linalg.norm(axis), radius, 1.0).getB(x) * MU0_RATIO
     assert rel_err(B, Bm).max() < 1e-9
+
+
+def test_vectorised_loops_match_single_loop_evaluation():
+    # loops_field_and_gradient (all loops at once) against loop_field_and_gradient, loop by loop
+    from magdrake.models.loop import loop_field_and_gradient, loops_field_and_gradient
+
+    rng = np.random.default_rng(7)
+    L = 6
+    c = rng.normal(size=(L, 3)) * 0.1
+    n = rng.normal(size=(L, 3))
+    a = rng.uniform(0.02, 0.3, L)
+    I = rng.normal(size=L) * 50
+    x = rng.normal(size=(9, 3)) * 0.3
+    B, G = loops_field_and_gradient(c, n, a, I, x)
+    for k in range(L):
+        b, g = loop_field_and_gradient(c[k], n[k], a[k], I[k], x)
+        np.testing.assert_allclose(B[k], b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+        np.testing.assert_allclose(G[k], g, rtol=1e-12, atol=1e-12 * np.abs(g).max())
+    with pytest.raises(ValueError, match="radii"):
+        loops_field_and_gradient(c, n, -a, I, x)

@@ -122,6 +122,15 @@ class _CoilPair:
     def _ideal(self, x):
         raise NotImplementedError
 
+    def loop_elements(self):
+        """The exact pair as loops: (centers (2, 3), axes (2, 3), radii (2,), A-turns per
+        ampere (2,)), or None for an ideal pair."""
+        if self.ideal:
+            return None
+        centers = np.array([c for c, _ in self._loops])
+        weights = np.array([sense * self.turns for _, sense in self._loops])
+        return centers, np.tile(self.axis, (2, 1)), np.full(2, self.radius), weights
+
     def _exact(self, x, want_field, want_gradient):
         B = G = None
         for c, sense in self._loops:

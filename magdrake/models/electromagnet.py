@@ -149,6 +149,15 @@ class Electromagnet:
         return 1.0 + (self.core_gain - 1.0) / np.cosh(i / self.saturation_current) ** 2
 
     # -- fields ----------------------------------------------------------------------------------
+    def loop_elements(self):
+        """The winding as loops for the small-signal per-ampere field (core gain included):
+        (centers (n_layers, 3), axes, radii, A-turns per ampere), or None for the dipole model."""
+        if self.model == "dipole":
+            return None
+        nl = self.n_layers
+        return (np.array(self._layers), np.tile(self.axis, (nl, 1)), np.full(nl, self.radius),
+                np.full(nl, self.core_gain * self.turns / nl))
+
     def _air(self, points, want_field=True, want_gradient=True):
         """Field and/or gradient per ampere of the winding alone (no core gain)."""
         if self.model == "dipole":

@@ -272,3 +272,62 @@ def loop_moment(axis, radius, current, turns=1):
     if not (math.isfinite(a) and a > 0.0):
         raise ValueError(f"radius must be a positive finite length in m, got {radius!r}")
     return float(turns) * float(current) * math.pi * a * a * (n / norm)
+
+
+def loops_field_and_gradient(centers, axes, radii, currents, points):
+    """Field (L, N, 3) T and gradient (L, N, 3, 3) T/m of L circular loops at N points, in one
+    vectorised evaluation (the same formulas as ``loop_field_and_gradient``, for every
+    loop-point pair at once: coil sets with many loops cost about one loop's Python overhead).
+
+    centers (L, 3) m, axes (L, 3) (normalised here), radii (L,) m, currents (L,) A-turns.
+    """
+    c = np.asarray(centers, dtype=float).reshape(-1, 3)
+    n = np.asarray(axes, dtype=float).reshape(-1, 3)
+    a = np.asarray(radii, dtype=float).reshape(-1)
+    ni = np.asarray(currents, dtype=float).reshape(-1)
+    x = np.asarray(points, dtype=float)
+    if x.ndim == 1:
+        x = x.reshape(1, -1)
+    L, N = c.shape[0], x.shape[0]
+    if not (n.shape[0] == a.shape[0] == ni.shape[0] == L) or x.ndim != 2 or x.shape[1] != 3:
+        raise ValueError("loops_field_and_gradient: centers/axes (L, 3), radii/currents (L,), points (N, 3)")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(n)) and np.all(np.isfinite(ni)) and np.all(np.isfinite(x))):
+        raise ValueError("loops_field_and_gradient: inputs must be finite (NaN or inf found)")
+    if not np.all(np.isfinite(a) & (a > 0)):
+        raise ValueError(f"loops_field_and_gradient: radii must be positive lengths in m, got {a.tolist()}")
+    nn = np.linalg.norm(n, axis=1)
+    if not np.all(nn > 0):
+        raise ValueError("loops_field_and_gradient: axes must be non-zero")
+    n = n / nn[:, None]
+    # element k = (loop l, point j), flattened loop-major
+    ck = np.repeat(c, N, axis=0)
+    nk = np.repeat(n, N, axis=0)
+    ak = np.repeat(a, N)
+    xk = np.tile(x, (L, 1))
+    r = (xk - ck) / ak[:, None]
+    z = np.einsum("ij,ij->i", r, nk)
+    xp = r - z[:, None] * nk
+    u = np.einsum("ij,ij->i", xp, xp)
+    rho = np.sqrt(u)
+    s = 1.0 + u + z * z
+    t = 2.0 * rho / s
+    tc = ((1.0 - rho) ** 2 + z * z) / s
+    if np.any(tc * s < _WIRE_TOL**2):
+        raise ValueError("circular-loop field is singular on the wire: a point lies on one of the loops")
+    H, H1, H2 = _hypergeometric(t, tc)
+    w = t * t
+    P, Bz, g, e, us, cc = _field_terms(z, u, s, w, H, H1)
+    Q, R1, R2, T = _gradient_terms(z, u, s, w, H, H1, H2, g, e, us, cc)
+    kB = MU0 * np.repeat(ni / (4.0 * a), N)
+    kG = kB / ak
+    B = kB[:, None] * (P[:, None] * xp + Bz[:, None] * nk)
+    nnT = nk[:, :, None] * nk[:, None, :]
+    G = P[:, None, None] * (np.eye(3)[None] - nnT)
+    G += Q[:, None, None] * (xp[:, :, None] * xp[:, None, :])
+    G += (R1[:, None] * xp)[:, :, None] * nk[:, None, :]
+    G += nk[:, :, None] * (R2[:, None] * xp)[:, None, :]
+    G += T[:, None, None] * nnT
+    G *= kG[:, None, None]
+    if not (math.isfinite(np.add.reduce(B, axis=None)) and math.isfinite(np.add.reduce(G, axis=None))):
+        raise ValueError("circular-loop field overflowed or is undefined at some points")
+    return B.reshape(L, N, 3), G.reshape(L, N, 3, 3)

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .dipole import dipole_field, dipole_field_gradient
+from .dipole import dipole_field_and_gradient
 
 __all__ = ["FieldSource", "DipoleSource", "LinearCurrentSource", "superpose"]
 
@@ -60,7 +60,7 @@ class DipoleSource(FieldSource):
 
     def evaluate(self, points, u=None, R_WS=None, p_WS=None):
         m, p = self.world_moment_and_position(R_WS, p_WS)
-        return dipole_field(m, p, points), dipole_field_gradient(m, p, points)
+        return dipole_field_and_gradient(m, p, points)
 
 
 @dataclass

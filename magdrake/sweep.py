@@ -439,6 +439,9 @@ class _Context:
         self.out_dir = Path(out_dir).resolve()
         self.base_text, self.base_label = base_source(study)
         self.overrides = list(study.overrides) + list(extra_overrides)
+        from .scenario_io import parse_scenario_text
+
+        parse_scenario_text(self.base_text, self.base_label, self.overrides)  # bad --set: fail early
         self.fingerprint = {"base_label": self.base_label, "base_text_sha256": _sha(self.base_text),
                             "overrides": self.overrides}
 
@@ -479,6 +482,8 @@ def _describe_row(row: dict, study: Study) -> str:
 
 
 def _short(v) -> str:
+    if v is None:
+        return "-"
     if isinstance(v, float):
         return f"{v:.4g}"
     s = str(v)
@@ -499,8 +504,8 @@ def run_sweep(study: Study, out_dir, *, workers: Optional[int] = None, scheduler
     """
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     ctx = _Context(study, out_dir, extra_overrides)
+    out_dir.mkdir(parents=True, exist_ok=True)
     columns, kinds = result_columns(study)
     store = ResultsStore(out_dir, columns, kinds)
     meta_path = out_dir / "sweep.json"
@@ -721,8 +726,8 @@ def sweep_main(argv=None) -> int:
         print("magdrake sweep: interrupted; finished rows are in results.csv / results.parquet, "
               "continue with --resume", file=sys.stderr)
         return 130
-    counts = ", ".join(f"{n} {s}" for s, n in sorted(summary.statuses.items()))
-    print(f"{study.name}: {summary.executed} run, {summary.skipped} skipped, {len(summary.statuses) and counts} "
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(summary.statuses.items())) or "no rows"
+    print(f"{study.name}: {summary.executed} run, {summary.skipped} skipped; rows: {counts}; "
           f"in {summary.wall_time_s:.1f} s on {summary.executor or 'nothing (all done)'}")
     if summary.optimum:
         o = summary.optimum

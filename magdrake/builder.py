@@ -160,6 +160,61 @@ def _connect_forces(builder, plant, ports):
     builder.Connect(mux.get_output_port(), plant.get_applied_spatial_force_input_port())
 
 
+def _add_tracking(builder, plant, s: sc.Scenario, robots, magnets, bindings, events) -> dict:
+    """A stationary sensor array measuring every magnet and actuator, and a pose estimator of
+    one robot's magnet (paper section IV).  Command inputs of the sensor array are connected by
+    the caller once the actuator commands exist."""
+    from .models.tracking.ekf import dipole_prior
+    from .models.tracking.sensors import SensorArray
+    from .systems.estimators import DipoleEkfEstimator, DipoleLmEstimator
+    from .systems.sensor_array import MagneticSensorArray
+
+    e = s.estimator
+    if not s.sensors:
+        raise BuildError("estimator: a pose estimator needs at least one entry in 'sensors'")
+    names = [c.name for c in s.sensors]
+    cfg = next((c for c in s.sensors if c.name == e.sensors), None) if e.sensors else s.sensors[0]
+    if cfg is None:
+        raise BuildError(f"estimator.sensors: '{e.sensors}' is not a sensor array name; arrays are {names}")
+    robot = e.robot or s.robots[0].name
+    if robot not in robots:
+        raise BuildError(f"estimator.robot: '{robot}' is not a capsule robot; capsules are {list(robots)}")
+    kw = dict(noise_std=cfg.noise_std, bias=cfg.bias, sample_rate=cfg.sample_rate,
+              saturation=cfg.saturation or None, dead_sensors=tuple(cfg.dead_sensors), seed=s.simulation.random_seed)
+    try:
+        if cfg.layout == "grid":
+            arr = SensorArray.planar_grid(cfg.nx, cfg.ny, cfg.spacing, cfg.center[2], tuple(cfg.center[:2]), **kw)
+        else:
+            arr = SensorArray(positions=np.asarray(cfg.positions, float), **kw)
+    except ValueError as exc:
+        raise BuildError(f"sensors[{names.index(cfg.name)}]: {exc}") from None
+    if cfg.noise_std <= 0:
+        raise BuildError(f"sensors[{names.index(cfg.name)}].noise_std: estimation needs a positive noise level")
+    sensors = builder.AddSystem(MagneticSensorArray(arr, magnets=magnets, sources=bindings, name=cfg.name))
+    sensors.set_name(f"sensor_array_{cfg.name}")
+    h = robots[robot]
+    X0 = pose_to_transform(h.config.initial_pose)
+    p0 = np.asarray(e.prior_position, float) if e.prior_position else X0.translation()
+    d0 = (_unit(e.prior_direction, "estimator.prior_direction") if e.prior_direction
+          else X0.rotation().matrix() @ _unit(h.moment_B, f"robots.{robot}.magnet_axis"))
+    m = float(np.linalg.norm(h.moment_B))
+    if e.kind == "ekf":
+        x0, P0 = dipole_prior(p0, d0, position_std=e.prior_position_std, velocity_std=0.01,
+                              direction_std=np.radians(e.prior_direction_std_deg))
+        est = DipoleEkfEstimator(sensors, m, x0, P0, sigma_a=e.sigma_a, sigma_omega=e.sigma_omega,
+                                 events=events, name=f"ekf_{robot}")
+    else:
+        est = DipoleLmEstimator(sensors, m, initial_position=p0, initial_direction=d0, events=events,
+                                name=f"lm_{robot}", seed=s.simulation.random_seed)
+    est = builder.AddSystem(est)
+    est.set_name(f"estimator_{robot}")
+    builder.Connect(sensors.GetOutputPort("readings"), est.GetInputPort("readings"))
+    builder.Connect(sensors.GetOutputPort("valid"), est.GetInputPort("valid"))
+    if e.subtract_actuators:
+        builder.Connect(sensors.GetOutputPort("actuator_field"), est.GetInputPort("background"))
+    return {"robot": robot, "sensors": sensors, "estimator": est, "array": arr}
+
+
 def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simulation:
     from .actuators import make_current_source
 
@@ -260,6 +315,20 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         trajectories[name] = model
         desired_ports[name] = src.get_output_port()
 
+    tracking = _add_tracking(builder, plant, s, robots, magnets, bindings, events) if s.estimator.kind != "none" else None
+
+    def control_poses(names, true_port):
+        """The pose port the controllers read: the estimate replaces the tracked robot's pose."""
+        if tracking is None or not s.estimator.close_loop or tracking["robot"] not in names:
+            return true_port
+        from .systems.robot_pose import PoseOverride
+
+        ov = builder.AddSystem(PoseOverride(len(names), names.index(tracking["robot"])))
+        ov.set_name("estimated_pose_override")
+        builder.Connect(true_port, ov.GetInputPort("poses"))
+        builder.Connect(tracking["estimator"].GetOutputPort("poses"), ov.GetInputPort("estimate"))
+        return ov.GetOutputPort("poses")
+
     # Control and allocation.
     command_ports = {}
     arm_q0 = {name: np.radians(next(a for a in s.actuators if a.name == name).initial_joints_deg) for name in arms}
@@ -284,7 +353,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         ctrl_poses = builder.AddSystem(_RP(ctrl_caps))
         ctrl_poses.set_name("controlled_robot_poses")
         builder.Connect(plant.get_body_poses_output_port(), ctrl_poses.get_input_port(0))
-        builder.Connect(ctrl_poses.get_output_port(), ctrl.GetInputPort("poses"))
+        ctrl_pose_port = control_poses(controlled, ctrl_poses.get_output_port())
+        builder.Connect(ctrl_pose_port, ctrl.GetInputPort("poses"))
         for n in controlled:
             builder.Connect(desired_ports[n], ctrl.GetInputPort(f"desired_{n}"))
         handles["controller"] = ctrl
@@ -332,7 +402,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
                 field_magnitude=c.field_magnitude if field_mode else None))
             alloc.set_name("magnet_allocation")
             builder.Connect(ctrl.GetOutputPort("targets"), alloc.GetInputPort("targets"))
-            builder.Connect(ctrl_poses.get_output_port(), alloc.GetInputPort("poses"))
+            builder.Connect(ctrl_pose_port, alloc.GetInputPort("poses"))
             for n in arms:
                 arm_cmd_ports[n] = alloc.GetOutputPort(f"{n}_desired_state")
             handles["allocation"] = alloc
@@ -352,7 +422,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
                 field_magnitude=c.field_magnitude if first_rows == "bhat" else None, events=events, name=aname))
             alloc.set_name("current_allocation")
             builder.Connect(ctrl.GetOutputPort("targets"), alloc.GetInputPort("targets"))
-            builder.Connect(ctrl_poses.get_output_port(), alloc.GetInputPort("poses"))
+            builder.Connect(ctrl_pose_port, alloc.GetInputPort("poses"))
             command_ports[aname] = alloc.GetOutputPort("currents")
             handles["allocation"] = alloc
         else:
@@ -372,7 +442,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             name=hm[0].name))
         roll.set_name("rolling_controller")
         builder.Connect(desired_ports[h.name], roll.GetInputPort("desired"))
-        builder.Connect(pose_sys.get_output_port(), roll.GetInputPort("poses"))
+        builder.Connect(control_poses([h.name], pose_sys.get_output_port()), roll.GetInputPort("poses"))
         command_ports[hm[0].name] = roll.GetOutputPort("currents")
         handles["controller"] = roll
 
@@ -394,6 +464,12 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             src.set_name(f"{name}_open_loop_command")
             command_ports[name] = src.get_output_port()
         builder.Connect(command_ports[name], wrench.get_command_input_port(name))
+
+    if tracking is not None:
+        sens = tracking["sensors"]
+        builder.Connect(plant.get_body_poses_output_port(), sens.GetInputPort("body_poses"))
+        for name, port in command_ports.items():
+            builder.Connect(port, sens.get_command_input_port(name))
 
     # Arms: PD desired state (allocation or held) and gravity feed-forward.
     if arms:
@@ -424,6 +500,11 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
     extra = []
     if rod_wiring is not None:
         extra += list(rod_wiring.log_groups)
+    if tracking is not None:
+        n, est = tracking["robot"], tracking["estimator"]
+        extra.append((f"estimate_{n}", [f"{n}.estimated_{c}_m" for c in "xyz"]
+                      + [f"{n}.estimated_heading_{c}" for c in "xyz"], est.GetOutputPort("poses")))
+        extra.append((f"nis_{n}", [f"{n}.nis", f"{n}.nis_dof"], est.GetOutputPort("nis")))
     for name, port in command_ports.items():
         src = current_sources[name]
         extra.append((f"cmd_{name}", [f"{name}.{n}_A" for n in src.input_names], port))

@@ -273,8 +273,38 @@ class ControllerConfig:
 
 
 @dataclass
+class SensorArrayConfig:
+    """Stationary tri-axis magnetometers (a planar grid, or explicit positions)."""
+
+    name: str = _f("sensors", "", "sensor array name")
+    layout: str = _f("grid", "", "sensor placement", choices=["grid", "points"])
+    nx: int = _f(4, "", "grid sensors along x", min=1)
+    ny: int = _f(4, "", "grid sensors along y", min=1)
+    spacing: float = _f(0.03, "m", "grid pitch", gt=0.0)
+    center: List[float] = _f([0.0, 0.0, -0.07], "m", "grid centre (the grid lies in a horizontal plane)", length=3)
+    positions: list[list[float]] = _f([], "m", "sensor positions (layout 'points')")
+    noise_std: float = _f(13e-9, "T", "per-axis Gaussian noise standard deviation", min=0.0)
+    bias: float = _f(0.0, "T", "constant per-axis bias", min=0.0)
+    sample_rate: float = _f(200.0, "Hz", "sampling rate", gt=0.0)
+    saturation: float = _f(0.0, "T", "per-axis measurement range (0: none)", min=0.0)
+    dead_sensors: List[int] = _f([], "", "indices of sensors that read NaN")
+
+
+@dataclass
 class EstimatorConfig:
-    kind: str = _f("none", "", "pose estimator", choices=["none"])
+    """Magnetic pose estimation of one robot's magnet (paper section IV)."""
+
+    kind: str = _f("none", "", "pose estimator", choices=["none", "ekf", "lm"])
+    robot: str = _f("", "", "tracked robot ('' = the first robot)")
+    sensors: str = _f("", "", "sensor array name ('' = the first)")
+    subtract_actuators: bool = _f(True, "", "subtract the known actuator fields before estimation")
+    close_loop: bool = _f(True, "", "feed the estimate to the controller instead of the true pose")
+    sigma_a: float = _f(0.5, "m/s^2", "EKF process noise: unmodelled acceleration", gt=0.0)
+    sigma_omega: float = _f(2.0, "rad/s", "EKF process noise: unmodelled angular rate", gt=0.0)
+    prior_position: List[float] = _f([], "m", "prior position (default: the robot's initial position)")
+    prior_direction: List[float] = _f([], "", "prior moment direction (default: from the initial pose)")
+    prior_position_std: float = _f(0.002, "m", "prior position standard deviation", gt=0.0)
+    prior_direction_std_deg: float = _f(5.0, "deg", "prior direction standard deviation", gt=0.0)
 
 
 @dataclass
@@ -292,7 +322,7 @@ class Scenario:
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     robots: List[RobotConfig] = field(default_factory=list)
     actuators: List[ActuatorConfig] = field(default_factory=list)
-    sensors: List[str] = field(default_factory=list)
+    sensors: List[SensorArrayConfig] = field(default_factory=list)
     trajectories: List[TrajectoryConfig] = field(default_factory=list)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     rod_control: RodControlConfig = field(default_factory=RodControlConfig)

@@ -34,3 +34,23 @@ class RobotPoses(LeafSystem):
             out[6 * k:6 * k + 3] = X.translation() + R @ getattr(r, "p_BM", np.zeros(3))
             out[6 * k + 3:6 * k + 6] = m / np.linalg.norm(m)
         output.SetFromVector(out)
+
+
+class PoseOverride(LeafSystem):
+    """Replace robot k's block of a pose vector by an estimate (closing the tracking loop).
+
+    Inputs ``poses`` (6R) and ``estimate`` (6: p, m_hat of robot k); output ``poses`` (6R) with
+    block k taken from the estimate.  The controller then never sees the true pose of robot k.
+    """
+
+    def __init__(self, n_robots: int, index: int):
+        super().__init__()
+        self._k = int(index)
+        self._in = self.DeclareVectorInputPort("poses", 6 * n_robots)
+        self._est = self.DeclareVectorInputPort("estimate", 6)
+        self.DeclareVectorOutputPort("poses", 6 * n_robots, self._calc)
+
+    def _calc(self, context, output):
+        v = np.array(self._in.Eval(context), float)
+        v[6 * self._k:6 * self._k + 6] = self._est.Eval(context)
+        output.SetFromVector(v)

@@ -458,11 +458,29 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         arm_cmd_ports.update(rod_wiring.arm_command_ports)
         handles["rods"] = rod_wiring
 
+    # Each coil actuator is a source system between its command and the field models: the
+    # currents it outputs (clipped to the coil limits, clipping reported) drive the wrench, the
+    # sensors and the log.
+    from pydrake.systems.primitives import Demultiplexer
+
+    from .systems.field_sources import ElectromagnetArray, HelmholtzMaxwellCoils
     for name, u in open_loop.items():
         if name not in command_ports:
             src = builder.AddSystem(ConstantVectorSource(u))
             src.set_name(f"{name}_open_loop_command")
             command_ports[name] = src.get_output_port()
+        cfg = next(a for a in s.actuators if a.name == name)
+        if isinstance(cfg, sc.HelmholtzMaxwellCoils):
+            coil_sys = builder.AddSystem(HelmholtzMaxwellCoils(current_sources[name], events))
+            demux = builder.AddSystem(Demultiplexer([3, 3]))
+            builder.Connect(command_ports[name], demux.get_input_port())
+            builder.Connect(demux.get_output_port(0), coil_sys.GetInputPort("helmholtz_currents"))
+            builder.Connect(demux.get_output_port(1), coil_sys.GetInputPort("maxwell_currents"))
+        else:
+            coil_sys = builder.AddSystem(ElectromagnetArray(current_sources[name], events))
+            builder.Connect(command_ports[name], coil_sys.GetInputPort("currents"))
+        coil_sys.set_name(name)
+        command_ports[name] = coil_sys.GetOutputPort("currents")
         builder.Connect(command_ports[name], wrench.get_command_input_port(name))
 
     if tracking is not None:

@@ -116,3 +116,11 @@ def test_validation2_rolls_around_the_square_wave_turning_at_each_vertex(tmp_pat
     assert _axis_sequence(df, "capsule") == ["x", "y", "x", "y"]
     # The capsule rolls (stays on the tissue) rather than being dragged or lifted.
     assert df["capsule.z_m"].between(0.005, 0.008).all()
+
+
+def test_open_loop_currents_beyond_the_limit_are_clipped_and_reported(tmp_path):
+    m, df = _run("demo_capsule_helmholtz", tmp_path, ["simulation.duration=0.1",
+                                                      "actuators[0].currents=[30, 0, 0, 0, 0, 0]"])
+    sat = [e for e in m["events"] if e["kind"] == "saturation"]
+    assert sat and "clipped" in sat[0]["detail"]
+    assert df["hm_coils.hx_A"].max() == pytest.approx(10.0)  # the scenario's current_limit

@@ -81,6 +81,7 @@ class PermanentMagnetAllocation(LeafSystem):
         self._period = float(period)
         self._events = events
         self._bmag = field_magnitude
+        self._singular = {}  # arm name -> in a singular episode (for event logging only)
         K = len(kinematics.arms)
         R = len(self._moments)
         self._K, self._R = K, R
@@ -118,12 +119,17 @@ class PermanentMagnetAllocation(LeafSystem):
                                   targets, self._period)
         t = context.get_time()
         if self._events is not None:
-            for k in np.flatnonzero(res.arm_singular):
-                arm = self.kin.arms[k].name
-                self._events.add(t, "singularity",
-                                 f"arm '{arm}' near a singular configuration: manipulability "
-                                 f"{res.manipulability[k]:.3g} < {self.allocator.manipulability_threshold:.3g}",
-                                 once_key=f"sing:{arm}:{int(t)}")
+            for k, arm_h in enumerate(self.kin.arms):
+                arm = arm_h.name
+                singular = bool(res.arm_singular[k])
+                if singular and not self._singular.get(arm, False):  # one event per episode
+                    self._events.add(t, "singularity",
+                                     f"arm '{arm}' near a singular configuration: manipulability "
+                                     f"{res.manipulability[k]:.3g} < {self.allocator.manipulability_threshold:.3g}")
+                elif not singular and self._singular.get(arm, False):
+                    self._events.add(t, "singularity_cleared",
+                                     f"arm '{arm}' left the singular region: manipulability {res.manipulability[k]:.3g}")
+                self._singular[arm] = singular
             for j in res.joint_limits_hit:
                 self._events.add(t, "joint_limit", f"allocation clipped joint {j} at its limit",
                                  once_key=f"jl:{j}:{int(t)}")

@@ -124,3 +124,12 @@ def test_open_loop_currents_beyond_the_limit_are_clipped_and_reported(tmp_path):
     sat = [e for e in m["events"] if e["kind"] == "saturation"]
     assert sat and "clipped" in sat[0]["detail"]
     assert df["hm_coils.hx_A"].max() == pytest.approx(10.0)  # the scenario's current_limit
+
+
+def test_electromagnet_levitation_reports_allocation_diagnostics(tmp_path):
+    m, df = _run("capsule_em_hover", tmp_path)
+    r = m["robots"]["capsule"]
+    assert m["status"] == "ok" and r["position_max_m"] < 2e-3
+    assert (df["coils.allocation_rank"].iloc[1:] == 6).all()  # 8 coils: full [b; f] control
+    assert (df["coils.saturated_coils"] == 0).all()
+    assert df[[f"coils.coil{j}_A" for j in range(8)]].abs().max().max() <= 20.0 + 1e-9

@@ -499,7 +499,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
     if arms:
         from .systems.gravity_compensation import ArmGravityCompensation
 
-        grav = builder.AddSystem(ArmGravityCompensation(plant, list(arms.values())))
+        grav = builder.AddSystem(ArmGravityCompensation(plant, list(arms.values()), period=period,
+                                                        initial_positions=np.concatenate(list(arm_q0.values()))))
         grav.set_name("arm_gravity_compensation")
         for n, a in arms.items():
             builder.Connect(a.state_output_port(), grav.GetInputPort(f"{n}_state"))

@@ -29,12 +29,17 @@ def _finite_monitor(sim, root_context, state: dict):
     plant = sim.plant
     radius = sim.scenario.simulation.workspace_radius
 
+    counter = [0]
+
     def monitor(context):
         pc = plant.GetMyContextFromRoot(context)
         x = plant.GetPositionsAndVelocities(pc)
         if not np.all(np.isfinite(x)):
             state["diverged"] = f"non-finite plant state at t = {context.get_time():.6g} s"
             return EventStatus.ReachedTermination(sim.diagram, state["diverged"])
+        counter[0] += 1
+        if counter[0] % 10:  # the workspace check every 10 steps is plenty
+            return EventStatus.Succeeded()
         for name, h in sim.robots.items():
             p = plant.EvalBodyPoseInWorld(pc, h.body).translation()
             if np.linalg.norm(p) > radius:
@@ -187,6 +192,13 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             except Exception as exc:  # never lose the run over a metrics problem
                 metrics["events"].append({"time": metrics["sim_time_s"], "kind": "metrics",
                                           "detail": f"could not compute metrics: {exc}"})
+            viz = sim.handles.get("viz")
+            if viz is not None and viz.recording:  # outputs.replay: the Meshcat recording as replay.html
+                try:
+                    viz.save_replay(out_dir / "replay.html")
+                except Exception as exc:  # never lose the run over the replay
+                    metrics["events"].append({"time": metrics["sim_time_s"], "kind": "replay",
+                                              "detail": f"could not write replay.html: {exc}"})
             metrics["events"] = [e.as_dict() for e in sim.events.events] + metrics["events"]
         write_json(out_dir / "metrics.json", metrics)
     return metrics

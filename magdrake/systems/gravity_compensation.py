@@ -4,6 +4,9 @@ u_ff = -tau_g(q), tau_g = ``MultibodyPlant.CalcGravityGeneralizedForces`` at the
 configuration (for arms welded to the world it depends on the arm's joints and payload only).
 Without it the joint PD leaves a static sag tau_g / Kp (urdf/README.md).
 
+With ``period`` > 0 the torques are recomputed at that rate and held in between (a digital arm
+controller's feed-forward); with 0 they follow the state at every evaluation.
+
 Ports
 -----
 Inputs: ``<arm>_state`` (12: q, v) per arm.  Outputs: ``<arm>_feedforward`` (6, N*m) per arm.
@@ -15,15 +18,35 @@ from pydrake.systems.framework import LeafSystem
 
 
 class ArmGravityCompensation(LeafSystem):
-    def __init__(self, plant, arms):
+    def __init__(self, plant, arms, period: float = 0.0, initial_positions=None):
         super().__init__()
         self._plant = plant
         self._arms = list(arms)
         self._context = plant.CreateDefaultContext()
         self._memo = None
         self._inputs = [self.DeclareVectorInputPort(f"{a.name}_state", 12) for a in self._arms]
-        for k, a in enumerate(self._arms):
-            self.DeclareVectorOutputPort(f"{a.name}_feedforward", 6, lambda c, o, k=k: o.SetFromVector(self._calc(c, k)))
+        if period > 0:
+            q0 = np.zeros(6 * len(self._arms)) if initial_positions is None else np.asarray(initial_positions, float)
+            self._held = self.DeclareDiscreteState(self._torques(q0))
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            for k, a in enumerate(self._arms):
+                self.DeclareVectorOutputPort(
+                    f"{a.name}_feedforward", 6,
+                    lambda c, o, k=k: o.SetFromVector(c.get_discrete_state(self._held).get_value()[6 * k:6 * k + 6]),
+                    prerequisites_of_calc={self.xd_ticket()})
+        else:
+            for k, a in enumerate(self._arms):
+                self.DeclareVectorOutputPort(f"{a.name}_feedforward", 6,
+                                             lambda c, o, k=k: o.SetFromVector(self._calc(c, k)))
+
+    def _torques(self, q):
+        for j, a in enumerate(self._arms):
+            a.set_positions(self._context, q[6 * j:6 * j + 6])
+        return np.concatenate([a.gravity_feedforward(self._context) for a in self._arms])
+
+    def _update(self, context, discrete_state):
+        q = np.concatenate([port.Eval(context)[:6] for port in self._inputs])
+        discrete_state.get_mutable_vector(self._held).SetFromVector(self._torques(q))
 
     def _calc(self, context, k):
         q = np.concatenate([port.Eval(context)[:6] for port in self._inputs])

@@ -2,7 +2,7 @@
 
   magdrake list                               bundled scenarios, one line each
   magdrake check SCENARIO [--set k=v ...]     validate without running
-  magdrake run [SCENARIO] [--out DIR] [--set k=v ...] [--duration S] [--meshcat]
+  magdrake run [SCENARIO] [--out DIR] [--set k=v ...] [--duration S] [--meshcat] [--realtime R] [--replay]
   magdrake report RUN_DIR [RUN_DIR ...] [--out FILE]
   magdrake export RUN_DIR --format parquet|csv [--out PATH]
   magdrake anatomy inspect FILE [--scale S] [--unit mm]
@@ -73,14 +73,17 @@ def _cmd_run(args) -> int:
     from .scenario_io import load_scenario
 
     name = args.scenario or DEFAULT_SCENARIO
-    s = load_scenario(name, _overrides(args))
+    run_sets = [f"simulation.realtime_rate={args.realtime}"] if args.realtime is not None else []
+    run_sets += ["outputs.replay=true"] if args.replay else []
+    s = load_scenario(name, _overrides(args) + run_sets)
     out = Path(args.out) if args.out else Path("runs") / f"{s.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     meshcat = None
-    if args.meshcat:
+    if args.meshcat or s.outputs.meshcat or s.outputs.replay:
         from pydrake.geometry import Meshcat
 
-        meshcat = Meshcat()
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        meshcat = Meshcat()  # a local server; no browser needed (a --replay run can be headless)
+        if args.meshcat or s.outputs.meshcat:
+            print(f"Meshcat: {meshcat.web_url()}", flush=True)
     m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=_progress_printer(args.quiet))
     if not args.quiet:
         rtf = m.get("realtime_factor")
@@ -156,6 +159,10 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="PATH=VALUE", help="override a field (repeatable)")
     r.add_argument("--duration", type=float, help="override simulation.duration (s)")
     r.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
+    r.add_argument("--realtime", type=float, metavar="R",
+                   help="pace the simulation to R x wall-clock time (sets simulation.realtime_rate; 1 = real time)")
+    r.add_argument("--replay", action="store_true",
+                   help="record the Meshcat view and save replay.html in the results folder (sets outputs.replay)")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     r.set_defaults(func=_cmd_run)
 

@@ -1,0 +1,804 @@
+"""Meshcat visualisation of a magdrake diagram: live view, live read-outs and a self-contained replay.
+
+:func:`add_visualization` adds to a ``DiagramBuilder`` (before ``Build``), on Drake's built-in
+``pydrake.geometry.Meshcat`` server:
+
+* the plant's illustration geometry (``MeshcatVisualizer``; the proximity geometry too, hidden,
+  when asked) and Drake's ``ContactVisualizer`` (contact force arrows); the anatomy (visual
+  geometry of the world body) is made translucent;
+* the coils drawn to their real size (a torus per winding loop: both loops of every
+  Helmholtz/Maxwell pair, every electromagnet with its axial length), fixed permanent magnets and
+  sensors;
+* the desired path of every robot (sampled trajectory), a marker at the desired pose p*(t) with
+  the desired heading, and the travelled trail (grown at ``trail_period``);
+* the magnetic force f_k (eq. 12) and torque tau_k (eq. 14) on every robot magnet as arrows,
+  length L = L_ref * min(|v| / v_ref, clip) (linear, clipped), ``MagdrakeOverlay``;
+* optionally the field B on a grid of points in a box (paper Fig. 3), arrows scaled and clipped to
+  the grid spacing, ``FieldGridArrows`` (off by default);
+* read-outs of key signals as Meshcat sliders (sim time, position and heading error per robot,
+  |B|, |f|, |tau| per magnet, warning count), updated at ``readout_period``.
+
+With ``replay`` the Meshcat recording is started at build time (``StartRecording`` at
+``replay_fps``); :meth:`MeshcatVisualization.save_replay` stops it, publishes it and writes
+``meshcat.StaticHtml()`` (one self-contained HTML file: three.js, the scene and the animation).
+Everything animated goes through ``SetTransform``/``SetProperty`` with ``time_in_recording``, so
+the arrows, markers and the trail (line chunks revealed at the time they were completed) replay.
+
+Paths in the Meshcat tree: ``/drake/illustration`` (plant), ``/drake/contact_forces``,
+``/magdrake/{coils,magnets,sensors,path,desired,trail,force,torque,field}``.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    Box,
+    Cylinder,
+    IllustrationProperties,
+    MeshcatCone,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Rgba,
+    Role,
+    RoleAssign,
+    Sphere,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import EventStatus, LeafSystem
+
+__all__ = [
+    "FieldGrid",
+    "VisualizationOptions",
+    "MeshcatVisualization",
+    "MagdrakeOverlay",
+    "FieldGridArrows",
+    "add_visualization",
+    "arrow_length",
+    "coil_loops",
+    "torus_mesh",
+    "grid_points",
+    "sample_trajectory",
+    "find_chromium",
+    "screenshot_html",
+]
+
+ROOT = "/magdrake"
+# Overlay colours are opaque: a translucent object behind the translucent anatomy would fail three.js's
+# depth test (transparent materials write depth and are sorted by object origin) and vanish.
+COIL_RGBA = Rgba(0.72, 0.45, 0.20, 1.0)
+PATH_RGBA = Rgba(0.1, 0.7, 0.2, 1.0)
+TRAIL_RGBA = Rgba(0.85, 0.1, 0.1, 1.0)
+FORCE_RGBA = Rgba(0.9, 0.15, 0.1, 1.0)
+TORQUE_RGBA = Rgba(0.15, 0.3, 0.95, 1.0)
+DESIRED_RGBA = Rgba(0.1, 0.75, 0.2, 1.0)
+FIELD_RGBA = Rgba(0.55, 0.2, 0.75, 1.0)
+CONTACT_RGBA = Rgba(0.95, 0.75, 0.0, 1.0)
+SENSOR_RGBA = Rgba(0.1, 0.5, 0.9, 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Options
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class FieldGrid:
+    """Field arrows on a ``counts`` grid filling a box of ``size`` (m) centred at ``center`` (m, world).
+
+    Arrow length = min(|B| * scale, max_length); ``scale`` in m/T (None: 0.8 * spacing / median
+    |B| of the first evaluation), ``max_length`` in m (None: 0.9 * smallest grid spacing).
+    ``period``: update period (s); the field changes only as fast as the actuators move.
+    """
+
+    center: Sequence[float] = (0.0, 0.0, 0.0)
+    size: Sequence[float] = (0.2, 0.2, 0.1)
+    counts: Sequence[int] = (5, 5, 3)
+    period: float = 0.2
+    scale: Optional[float] = None
+    max_length: Optional[float] = None
+
+    def __post_init__(self):
+        self.center = np.asarray(self.center, float).reshape(3)
+        self.size = np.asarray(self.size, float).reshape(3)
+        self.counts = np.asarray(self.counts, int).reshape(3)
+        if np.any(self.size < 0) or not np.all(np.isfinite(self.size)):
+            raise ValueError(f"FieldGrid.size: expected three lengths >= 0 (m), got {self.size.tolist()}")
+        if np.any(self.counts < 1) or int(np.prod(self.counts)) > 2000:
+            raise ValueError(f"FieldGrid.counts: expected three counts >= 1 with a product <= 2000, "
+                             f"got {self.counts.tolist()}")
+        if not self.period > 0:
+            raise ValueError(f"FieldGrid.period: expected > 0 (s), got {self.period}")
+
+
+@dataclass
+class VisualizationOptions:
+    """What :func:`add_visualization` draws and records (SI units).
+
+    publish_period: s between geometry/arrow updates (also the replay keyframe period).
+    contact_forces / proximity: Drake's ContactVisualizer / hidden proximity geometry.
+    anatomy_alpha: opacity given to the anatomy (world-body visual geometry) when it is more opaque.
+    force_scale, torque_scale: arrow metres per N / per N*m (None: L_ref / f_ref and L_ref / tau_ref
+      with L_ref = 3 capsule lengths, f_ref = the heaviest capsule's weight, tau_ref = |m| B_ref).
+    arrow_clip: longest arrow as a multiple of L_ref.
+    trail_period: s between trail points; trail_chunk: points per replayed trail segment.
+    readouts / readout_period: slider read-outs and their update period (s); live only.
+    field_grid: a :class:`FieldGrid` or None (off).
+    replay: record for :meth:`MeshcatVisualization.save_replay` (None: scenario.outputs.replay).
+    replay_fps: recording frame rate.  camera: "scene" (frame actuators and path), "workspace"
+      (frame the path) or None (Meshcat's default view).
+    """
+
+    publish_period: float = 1.0 / 30.0
+    contact_forces: bool = True
+    proximity: bool = False
+    anatomy_alpha: float = 0.3
+    force_scale: Optional[float] = None
+    torque_scale: Optional[float] = None
+    arrow_clip: float = 3.0
+    trail_period: float = 0.05
+    trail_chunk: int = 10
+    readouts: bool = True
+    readout_period: float = 0.25
+    field_grid: Optional[FieldGrid] = None
+    replay: Optional[bool] = None
+    replay_fps: float = 30.0
+    camera: Optional[str] = "scene"
+
+    def __post_init__(self):
+        for name in ("publish_period", "trail_period", "readout_period", "replay_fps", "arrow_clip"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"VisualizationOptions.{name}: expected a positive number, got {v!r}")
+        if not 0.0 <= self.anatomy_alpha <= 1.0:
+            raise ValueError(f"VisualizationOptions.anatomy_alpha: expected 0..1, got {self.anatomy_alpha}")
+        if int(self.trail_chunk) < 2:
+            raise ValueError(f"VisualizationOptions.trail_chunk: expected >= 2 points, got {self.trail_chunk}")
+        if self.camera not in (None, "scene", "workspace"):
+            raise ValueError(f"VisualizationOptions.camera: expected 'scene', 'workspace' or None, got {self.camera!r}")
+        for name in ("force_scale", "torque_scale"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"VisualizationOptions.{name}: expected None or > 0, got {v!r}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Pure helpers
+# ---------------------------------------------------------------------------------------------
+def arrow_length(magnitude, scale: float, max_length: float) -> np.ndarray:
+    """Linear, clipped arrow length: L = min(|v| * scale, max_length) (m); non-finite -> 0."""
+    m = np.asarray(magnitude, float)
+    out = np.clip(m * scale, 0.0, max_length)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
+def torus_mesh(center, axis, radius: float, tube_radius: float, axial_half_length: float | None = None,
+               n_major: int = 48, n_minor: int = 10):
+    """Triangle mesh of a torus around ``axis`` through ``center`` (a coil winding of mean ``radius``).
+
+    Vertex (theta, phi) = c + (R + a cos phi) e_r(theta) + h sin phi n, with a = tube_radius
+    (radial half-thickness) and h = axial_half_length (default a: a circular tube; a winding of
+    axial length l has h = l / 2). Returns vertices (3, n_major * n_minor) and int32 faces (3, 2 n).
+    """
+    c = np.asarray(center, float).reshape(3)
+    n = np.asarray(axis, float).reshape(3)
+    if not np.linalg.norm(n) > 0:
+        raise ValueError(f"torus_mesh axis: must be non-zero, got {n.tolist()}")
+    if not (radius > 0 and tube_radius > 0):
+        raise ValueError(f"torus_mesh: radius and tube_radius must be > 0 (m), got {radius}, {tube_radius}")
+    n = n / np.linalg.norm(n)
+    h = tube_radius if axial_half_length is None else max(float(axial_half_length), tube_radius)
+    R = RotationMatrix.MakeFromOneVector(n, 2).matrix()
+    u, v = R[:, 0], R[:, 1]
+    th = np.linspace(0.0, 2 * np.pi, n_major, endpoint=False)
+    ph = np.linspace(0.0, 2 * np.pi, n_minor, endpoint=False)
+    T, P = np.meshgrid(th, ph, indexing="ij")
+    er = np.cos(T)[..., None] * u + np.sin(T)[..., None] * v
+    pts = c + (radius + tube_radius * np.cos(P))[..., None] * er + (h * np.sin(P))[..., None] * n
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    a = i * n_minor + j
+    b = ((i + 1) % n_major) * n_minor + j
+    cc = ((i + 1) % n_major) * n_minor + (j + 1) % n_minor
+    d = i * n_minor + (j + 1) % n_minor
+    faces = np.concatenate([np.stack([a, b, cc], -1).reshape(-1, 3), np.stack([a, cc, d], -1).reshape(-1, 3)])
+    return np.ascontiguousarray(pts.reshape(-1, 3).T), np.ascontiguousarray(faces.T.astype(np.int32))
+
+
+def coil_loops(source) -> list:
+    """Winding loops of a current source: a list of dicts (name, center, axis, radius, length) in m.
+
+    Electromagnets give one loop (``length`` = axial winding length); a Helmholtz/Maxwell pair gives
+    its two loops at center +- (separation / 2) axis. Ideal pairs (no radius) have no geometry and
+    are skipped.
+    """
+    out = []
+    names = list(getattr(source, "input_names", ()) or [])
+    for j, coil in enumerate(getattr(source, "coils", ())):
+        name = names[j] if j < len(names) else f"coil{j}"
+        radius = getattr(coil, "radius", None)
+        if radius is None:
+            continue
+        c = np.asarray(coil.center, float)
+        n = np.asarray(coil.axis, float)
+        n = n / np.linalg.norm(n)
+        sep = getattr(coil, "separation", None)
+        if sep is not None:  # a coil pair
+            for k, s in enumerate((0.5, -0.5)):
+                out.append(dict(name=f"{name}_{k}", center=c + s * sep * n, axis=n, radius=float(radius), length=0.0))
+        else:
+            out.append(dict(name=name, center=c, axis=n, radius=float(radius),
+                            length=float(getattr(coil, "length", 0.0) or 0.0)))
+    return out
+
+
+def grid_points(center, size, counts) -> np.ndarray:
+    """(N, 3) points of a regular grid of ``counts`` filling the box ``center +- size / 2`` (m)."""
+    c = np.asarray(center, float).reshape(3)
+    s = np.asarray(size, float).reshape(3)
+    n = np.asarray(counts, int).reshape(3)
+    axes = [c[i] + (np.linspace(-0.5, 0.5, n[i]) * s[i] if n[i] > 1 else np.zeros(1)) for i in range(3)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    return np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+
+
+def sample_trajectory(model, max_points: int = 2000, spacing: float = 5e-4) -> np.ndarray:
+    """Desired positions (N, 3) of a trajectory model (``evaluate(t) -> (p, v, heading)``).
+
+    Sampled uniformly in time over [0, end_time] with N <= max_points and about ``spacing`` (m)
+    between points at the path speed; a held pose gives one point.
+    """
+    end = float(getattr(model, "end_time", 0.0) or 0.0)
+    if end <= 0:
+        return np.asarray(model.evaluate(0.0)[0], float).reshape(1, 3)
+    speed = float(getattr(model, "speed", 0.0) or 0.0)
+    n = int(np.clip(end * speed / spacing if speed > 0 else max_points, 2, max_points))
+    return np.array([np.asarray(model.evaluate(t)[0], float) for t in np.linspace(0.0, end, n)])
+
+
+def _rotation_z_to(v) -> RotationMatrix:
+    v = np.asarray(v, float)
+    if not np.linalg.norm(v) > 1e-300:
+        return RotationMatrix()
+    return RotationMatrix.MakeFromOneVector(v, 2)
+
+
+# ---------------------------------------------------------------------------------------------
+# Arrows (shaft + head) animated with time_in_recording
+# ---------------------------------------------------------------------------------------------
+_FLIP = RotationMatrix.MakeXRotation(np.pi)
+
+
+class _Arrow:
+    """An arrow at ``path``: base at p, along v, length L.
+
+    Nodes (a node's transform and scale are kept apart: SetTransform resets the scale):
+    path (pose, visible), path/shaft (scale z), path/shaft/body (fixed z offset, cylinder of length 1),
+    path/head (tip offset), path/head/tip (scale, cone pointing -z from its apex).
+    """
+
+    def __init__(self, meshcat, path: str, radius: float, rgba: Rgba):
+        self.meshcat, self.path, self.radius = meshcat, path, radius
+        self.head_length = 4.0 * radius
+        meshcat.SetObject(f"{path}/shaft/body", Cylinder(radius, 1.0), rgba)
+        meshcat.SetTransform(f"{path}/shaft/body", RigidTransform([0.0, 0.0, 0.5]))
+        meshcat.SetObject(f"{path}/head/tip", MeshcatCone(self.head_length, 2.0 * radius, 2.0 * radius), rgba)
+        self._visible = None
+
+    def update(self, p, direction, length: float, t: float):
+        m = self.meshcat
+        show = bool(length > 1e-9 and np.all(np.isfinite(p)))
+        if show != self._visible:
+            m.SetProperty(self.path, "visible", show, t)
+            self._visible = show
+        if not show:
+            return
+        shaft = max(length - self.head_length, 1e-6)
+        head = min(1.0, length / self.head_length)  # short arrows: shrink the head with them
+        m.SetTransform(self.path, RigidTransform(_rotation_z_to(direction), np.asarray(p, float)), t)
+        m.SetProperty(f"{self.path}/shaft", "scale", [1.0, 1.0, shaft], t)
+        m.SetTransform(f"{self.path}/head", RigidTransform(_FLIP, [0.0, 0.0, shaft + head * self.head_length]), t)
+        m.SetProperty(f"{self.path}/head/tip", "scale", [head, head, head], t)
+
+
+# ---------------------------------------------------------------------------------------------
+# LeafSystems
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class _Tracked:
+    name: str
+    body_index: int
+    p_BM: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    moment_B: Optional[np.ndarray] = None
+
+
+class MagdrakeOverlay(LeafSystem):
+    """Arrows of the magnetic force and torque on each robot magnet, desired-pose markers, trails, read-outs.
+
+    Inputs: ``body_poses`` (plant body poses), ``magnet_force``, ``magnet_torque``, ``magnet_field``
+    (3M each, world frame; the ``MagneticWrench`` outputs, absent when M = 0). Desired poses come
+    from the trajectory models directly (``evaluate(t)``). No outputs; a periodic publish every
+    ``options.publish_period`` and an initialisation publish (t = 0 frame).
+    """
+
+    def __init__(self, meshcat, magnets: Sequence, trails: Sequence[_Tracked], trajectories: dict,
+                 robot_bodies: dict, options: VisualizationOptions, force_scale: float, torque_scale: float,
+                 max_length: float, arrow_radius: float, marker_radius: float, events=None,
+                 readouts: Sequence[tuple] = ()):
+        super().__init__()
+        self.set_name("meshcat_overlay")
+        self._meshcat = meshcat
+        self._magnets = [_Tracked(m.name, int(m.body_index), np.asarray(m.p_BM, float), np.asarray(m.moment_B, float))
+                         for m in magnets]
+        self._trails = list(trails)
+        self._trajectories = dict(trajectories)
+        self._robot_bodies = dict(robot_bodies)  # robot name -> (body index, moment_B)
+        self._opt = options
+        self.force_scale, self.torque_scale, self.max_length = force_scale, torque_scale, max_length
+        self._arrow_radius, self._marker_radius = arrow_radius, marker_radius
+        self._events = events
+        self._readouts = list(readouts)
+        M = len(self._magnets)
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._ports = {}
+        if M:
+            for g in ("magnet_force", "magnet_torque", "magnet_field"):
+                self._ports[g] = self.DeclareVectorInputPort(g, 3 * M)
+        self.DeclareInitializationPublishEvent(self._on_init)
+        self.DeclarePeriodicPublishEvent(options.publish_period, 0.0, self._on_publish)
+        self.last_time = 0.0
+        self._reset()
+
+    # -- state kept outside the context (one simulation at a time, reset at initialisation) --
+    def _reset(self):
+        self._trail_pts = {tr.name: [] for tr in self._trails}
+        self._trail_chunk = {tr.name: 0 for tr in self._trails}
+        self._next_trail = 0.0
+        self._next_readout = 0.0
+        self._finished = False
+
+    def _on_init(self, context):
+        m = self._meshcat
+        for sub in ("force", "torque", "desired", "trail"):
+            m.Delete(f"{ROOT}/{sub}")
+        r = self._arrow_radius
+        self._force = {k.name: _Arrow(m, f"{ROOT}/force/{k.name}", r, FORCE_RGBA) for k in self._magnets}
+        self._torque = {k.name: _Arrow(m, f"{ROOT}/torque/{k.name}", r, TORQUE_RGBA) for k in self._magnets}
+        self._heading = {}
+        for name in self._trajectories:
+            m.SetObject(f"{ROOT}/desired/{name}/point", Sphere(self._marker_radius), DESIRED_RGBA)
+            self._heading[name] = _Arrow(m, f"{ROOT}/desired/{name}/heading", 0.5 * r, DESIRED_RGBA)
+        self._reset()
+        return self._on_publish(context)
+
+    def _on_publish(self, context):
+        t = context.get_time()
+        self.last_time = t
+        poses = self._poses.Eval(context)
+        p = {}
+        for k in self._magnets:
+            X = poses[k.body_index]
+            p[k.name] = X.translation() + X.rotation().matrix() @ k.p_BM
+        if self._magnets:
+            f = np.asarray(self._ports["magnet_force"].Eval(context)).reshape(-1, 3)
+            tau = np.asarray(self._ports["magnet_torque"].Eval(context)).reshape(-1, 3)
+            for i, k in enumerate(self._magnets):
+                nf, nt = np.linalg.norm(f[i]), np.linalg.norm(tau[i])
+                self._force[k.name].update(p[k.name], f[i], float(arrow_length(nf, self.force_scale, self.max_length)), t)
+                self._torque[k.name].update(p[k.name], tau[i], float(arrow_length(nt, self.torque_scale, self.max_length)), t)
+        desired = {}
+        for name, model in self._trajectories.items():
+            pd, _, hd = model.evaluate(t)
+            desired[name] = (np.asarray(pd, float), np.asarray(hd, float))
+            self._meshcat.SetTransform(f"{ROOT}/desired/{name}/point", RigidTransform(desired[name][0]), t)
+            self._heading[name].update(desired[name][0], desired[name][1], 0.5 * self.max_length / self._opt.arrow_clip, t)
+        if t >= self._next_trail - 1e-9:
+            self._next_trail = t + self._opt.trail_period
+            for tr in self._trails:
+                X = poses[tr.body_index]
+                self._grow_trail(tr.name, X.translation() + X.rotation().matrix() @ tr.p_BM, t)
+        if self._opt.readouts and self._readouts and t >= self._next_readout - 1e-9:
+            self._next_readout = t + self._opt.readout_period
+            self._update_readouts(context, t, poses, desired)
+        return EventStatus.Succeeded()
+
+    # -- trail: the head chunk is redrawn live; full chunks are frozen and revealed in the replay --
+    def _chunk_path(self, name, k):
+        return f"{ROOT}/trail/{name}/{k:05d}"
+
+    def _grow_trail(self, name, point, t):
+        if not np.all(np.isfinite(point)):
+            return
+        pts = self._trail_pts[name]
+        pts.append(np.asarray(point, float))
+        k = self._trail_chunk[name]
+        if len(pts) >= 2:
+            self._meshcat.SetLine(self._chunk_path(name, k), np.array(pts).T, 2.0, TRAIL_RGBA)
+        if len(pts) >= self._opt.trail_chunk:
+            self._freeze_chunk(name, t)
+            self._trail_pts[name] = [pts[-1]]
+            self._trail_chunk[name] = k + 1
+
+    def _freeze_chunk(self, name, t):
+        path = self._chunk_path(name, self._trail_chunk[name])
+        self._meshcat.SetProperty(path, "visible", False, 0.0)
+        self._meshcat.SetProperty(path, "visible", True, t)
+
+    def finish(self, t: float | None = None):
+        """Reveal the unfinished trail chunks at ``t`` (default: the last publish time) in the replay."""
+        if self._finished:
+            return
+        t = self.last_time if t is None else t
+        for tr in self._trails:
+            if len(self._trail_pts[tr.name]) >= 2:
+                self._freeze_chunk(tr.name, t)
+        self._finished = True
+
+    def _update_readouts(self, context, t, poses, desired):
+        values = {"sim time [s]": t}
+        if self._events is not None:
+            values["warnings"] = float(len(getattr(self._events, "events", ())))
+        for name, (pd, hd) in desired.items():
+            if name not in self._robot_bodies:
+                continue
+            idx, mB = self._robot_bodies[name]
+            X = poses[idx]
+            values[f"{name} err [mm]"] = 1e3 * float(np.linalg.norm(X.translation() - pd))
+            h = X.rotation().matrix() @ mB
+            c = float(np.dot(h, hd) / max(np.linalg.norm(h) * np.linalg.norm(hd), 1e-300))
+            values[f"{name} head [deg]"] = math.degrees(math.acos(min(1.0, max(-1.0, c))))
+        if self._magnets:
+            B = np.asarray(self._ports["magnet_field"].Eval(context)).reshape(-1, 3)
+            f = np.asarray(self._ports["magnet_force"].Eval(context)).reshape(-1, 3)
+            tau = np.asarray(self._ports["magnet_torque"].Eval(context)).reshape(-1, 3)
+            for i, k in enumerate(self._magnets):
+                values[f"{k.name} |B| [mT]"] = 1e3 * np.linalg.norm(B[i])
+                values[f"{k.name} |f| [mN]"] = 1e3 * np.linalg.norm(f[i])
+                values[f"{k.name} |tau| [uNm]"] = 1e6 * np.linalg.norm(tau[i])
+        for label, *_ in self._readouts:
+            v = values.get(label)
+            if v is not None and math.isfinite(v):
+                self._meshcat.SetSliderValue(label, float(v))
+
+
+class FieldGridArrows(LeafSystem):
+    """The field B = sum_s B_s(p) of all sources on a fixed grid of points, drawn as clipped arrows.
+
+    Inputs: ``body_poses`` (poses of moving sources) and ``<source>_command`` for every
+    current-driven source (the same signals as the ``MagneticWrench`` command inputs).
+    """
+
+    def __init__(self, meshcat, bindings: Sequence, grid: FieldGrid, radius: float):
+        super().__init__()
+        self.set_name("meshcat_field_grid")
+        self._meshcat, self._bindings, self._grid = meshcat, list(bindings), grid
+        self.points = grid_points(grid.center, grid.size, grid.counts)
+        spacing = [grid.size[i] / (grid.counts[i] - 1) for i in range(3) if grid.counts[i] > 1]
+        self.spacing = min(spacing) if spacing else 0.05
+        self.max_length = grid.max_length if grid.max_length is not None else 0.9 * self.spacing
+        self.scale = grid.scale
+        self._radius = radius
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._cmd = {}
+        for sb in self._bindings:
+            if sb.source.n_inputs > 0:
+                self._cmd[sb.source.name] = self.DeclareVectorInputPort(f"{sb.source.name}_command", sb.source.n_inputs)
+        self.DeclareInitializationPublishEvent(self._on_init)
+        self.DeclarePeriodicPublishEvent(grid.period, 0.0, self._on_publish)
+
+    def get_command_input_port(self, name):
+        return self._cmd[name]
+
+    def field(self, context) -> np.ndarray:
+        """B (N, 3) in T at :attr:`points`."""
+        poses = self._poses.Eval(context)
+        B = np.zeros_like(self.points)
+        for sb in self._bindings:
+            u = self._cmd[sb.source.name].Eval(context) if sb.source.n_inputs > 0 else None
+            R_WS = p_WS = None
+            if sb.body_index is not None:
+                X = poses[int(sb.body_index)] @ sb.X_BS
+                R_WS, p_WS = X.rotation().matrix(), X.translation()
+            B += sb.source.evaluate(self.points, u, R_WS, p_WS)[0]
+        return B
+
+    def _on_init(self, context):
+        self._meshcat.Delete(f"{ROOT}/field")
+        self._arrows = [_Arrow(self._meshcat, f"{ROOT}/field/{i:04d}", self._radius, FIELD_RGBA)
+                        for i in range(len(self.points))]
+        return self._on_publish(context)
+
+    def _on_publish(self, context):
+        t = context.get_time()
+        B = self.field(context)
+        mag = np.linalg.norm(B, axis=1)
+        if self.scale is None:
+            ref = np.median(mag[np.isfinite(mag) & (mag > 0)]) if np.any(mag > 0) else 1.0
+            self.scale = 0.8 * self.spacing / ref
+        L = arrow_length(mag, self.scale, self.max_length)
+        for a, p, b, l in zip(self._arrows, self.points, B, L):
+            a.update(p, b, float(l), t)
+        return EventStatus.Succeeded()
+
+
+# ---------------------------------------------------------------------------------------------
+# Static scene pieces
+# ---------------------------------------------------------------------------------------------
+def _make_anatomy_translucent(plant, scene_graph, alpha: float) -> int:
+    """Set the diffuse alpha of the world body's visual geometry (the anatomy) to <= alpha; returns the count."""
+    inspector = scene_graph.model_inspector()
+    count = 0
+    for gid in plant.GetVisualGeometriesForBody(plant.world_body()):
+        props = inspector.GetIllustrationProperties(gid)
+        if props is None:
+            continue
+        rgba = props.GetProperty("phong", "diffuse") if props.HasProperty("phong", "diffuse") else Rgba(0.9, 0.6, 0.6, 1.0)
+        if rgba.a() <= alpha:
+            continue
+        new = IllustrationProperties(props)
+        new.UpdateProperty("phong", "diffuse", Rgba(rgba.r(), rgba.g(), rgba.b(), alpha))
+        scene_graph.AssignRole(plant.get_source_id(), gid, new, RoleAssign.kReplace)
+        count += 1
+    return count
+
+
+def _draw_sources(meshcat, bindings) -> list:
+    """Coils (tori at their real size) and fixed permanent magnets; returns points that bound them."""
+    from ..models.field_sources import DipoleSource
+
+    extent = []
+    for sb in bindings or ():
+        src = sb.source
+        for loop in coil_loops(src):
+            R, l = loop["radius"], loop["length"]
+            tube = float(np.clip(0.04 * R, 0.002, 0.01))
+            V, F = torus_mesh(loop["center"], loop["axis"], R, tube, 0.5 * l if l > 0 else None)
+            meshcat.SetTriangleMesh(f"{ROOT}/coils/{src.name}/{loop['name']}", V, F, COIL_RGBA)
+            extent += [loop["center"] - R, loop["center"] + R]
+        if isinstance(src, DipoleSource) and sb.body_index is None:
+            m, p = src.world_moment_and_position()
+            path = f"{ROOT}/magnets/{src.name}"
+            meshcat.SetObject(f"{path}/body", Sphere(0.01), Rgba(0.8, 0.2, 0.2, 1.0))
+            meshcat.SetTransform(f"{path}/body", RigidTransform(p))
+            arrow = _Arrow(meshcat, f"{path}/moment", 0.002, Rgba(0.8, 0.2, 0.2, 1.0))
+            arrow.update(p, m, 0.04, 0.0)
+            extent.append(p)
+    return extent
+
+
+def _draw_sensors(meshcat, sensors) -> list:
+    if sensors is None:
+        return []
+    arr = getattr(sensors, "sensors", sensors)  # a MagneticSensorArray system or a SensorArray
+    P = np.atleast_2d(np.asarray(getattr(arr, "positions", arr), float))
+    Rs = getattr(arr, "orientations", None)
+    for i, p in enumerate(P):
+        R = RotationMatrix() if Rs is None else RotationMatrix(np.asarray(Rs[i]).T)  # world -> sensor, inverted
+        meshcat.SetObject(f"{ROOT}/sensors/{i:03d}", Box(0.004, 0.004, 0.0015), SENSOR_RGBA)
+        meshcat.SetTransform(f"{ROOT}/sensors/{i:03d}", RigidTransform(R, p))
+    return list(P)
+
+
+def _set_camera(meshcat, focus: np.ndarray, scene: np.ndarray):
+    target = focus.mean(axis=0)
+    r = max(float(np.max(np.linalg.norm(scene - target, axis=1))), 0.05)
+    d = np.array([0.55, -0.85, 0.55])
+    d /= np.linalg.norm(d)
+    dist = 1.3 * r / math.tan(math.radians(75.0) / 2)  # meshcat's default vertical field of view: 75 deg
+    meshcat.SetCameraPose(target + dist * d, target)
+
+
+# ---------------------------------------------------------------------------------------------
+# Entry point
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class MeshcatVisualization:
+    """What :func:`add_visualization` added; :meth:`save_replay` writes the replay."""
+
+    meshcat: object
+    options: VisualizationOptions
+    overlay: Optional[MagdrakeOverlay] = None
+    field_grid: Optional[FieldGridArrows] = None
+    illustration: object = None
+    proximity: object = None
+    contact: object = None
+    recording: bool = False
+    readouts: list = field(default_factory=list)
+
+    def save_replay(self, path) -> Path:
+        """Stop the recording and write ``meshcat.StaticHtml()`` (self-contained HTML) to ``path``."""
+        if not self.recording:
+            raise ValueError("save_replay: the visualisation was built without replay=True (nothing recorded)")
+        if self.overlay is not None:
+            self.overlay.finish()
+        self.meshcat.StopRecording()
+        self.meshcat.PublishRecording()
+        self.recording = False
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.meshcat.StaticHtml(), encoding="utf-8")
+        return path
+
+
+def _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref) -> list:
+    specs = [("sim time [s]", 0.0, max(float(duration), 1e-3), 1e-3)]
+    if events is not None:
+        specs.append(("warnings", 0.0, 1000.0, 1.0))
+    for name in trajectories:
+        if name in robot_bodies:
+            specs += [(f"{name} err [mm]", 0.0, 100.0, 1e-3), (f"{name} head [deg]", 0.0, 180.0, 1e-2)]
+    for k in magnets:
+        specs += [(f"{k.name} |B| [mT]", 0.0, 200.0, 1e-3), (f"{k.name} |f| [mN]", 0.0, 1e3 * 20 * f_ref, 1e-3),
+                  (f"{k.name} |tau| [uNm]", 0.0, 1e6 * 20 * tau_ref, 1e-2)]
+    return specs[:16]
+
+
+def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wrench=None, bindings=None,
+                      trajectories=None, robots=None, out_dir=None, events=None, sensors=None,
+                      options: VisualizationOptions | None = None) -> MeshcatVisualization:
+    """Add the Meshcat view of a magdrake diagram to ``builder`` (after all other connections).
+
+    ``wrench``: the ``MagneticWrench`` system (force/torque/field arrows and read-outs);
+    ``bindings``: its ``SourceBinding`` list (coils drawn, field grid); ``trajectories``: robot name
+    -> trajectory model; ``robots``: robot name -> ``CapsuleHandle``; ``events``: the run's
+    ``EventLog`` (warning count read-out); ``sensors``: a ``SensorArray`` / ``MagneticSensorArray``
+    / (n, 3) positions. ``out_dir`` is accepted for symmetry with the builder (the replay path is
+    chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
+    """
+    opt = options or VisualizationOptions()
+    if opt.replay is None:
+        opt.replay = bool(getattr(getattr(scenario, "outputs", None), "replay", False))
+    trajectories = dict(trajectories or {})
+    robots = dict(robots or {})
+    bindings = list(bindings if bindings is not None else (wrench.sources if wrench is not None else ()))
+    magnets = list(wrench.magnets) if wrench is not None else []
+
+    meshcat.Delete(ROOT)
+    for name in meshcat.GetSliderNames():
+        meshcat.DeleteSlider(name)
+    if opt.replay:
+        meshcat.DeleteRecording()
+        meshcat.StartRecording(opt.replay_fps, True)
+
+    viz = MeshcatVisualization(meshcat, opt, recording=bool(opt.replay))
+    _make_anatomy_translucent(plant, scene_graph, opt.anatomy_alpha)
+    viz.illustration = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+        publish_period=opt.publish_period, role=Role.kIllustration, prefix="drake/illustration"))
+    if opt.proximity:
+        viz.proximity = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+            publish_period=opt.publish_period, role=Role.kProximity, prefix="drake/proximity",
+            visible_by_default=False, default_color=Rgba(0.8, 0.5, 0.2, 0.4)))
+
+    # Scales: L_ref = 3 capsule lengths; f_ref = the heaviest capsule's weight; tau_ref = |m| B_ref.
+    g = np.asarray(getattr(getattr(scenario, "simulation", None), "gravity", [0, 0, -9.81]), float)
+    caps = [h.config for h in robots.values() if hasattr(h, "config")]
+    L_ref = max([3.0 * c.length for c in caps if hasattr(c, "length")] + [0.03])
+    f_ref = max([c.mass * np.linalg.norm(g) for c in caps if hasattr(c, "mass")] + [1e-3])
+    B_ref = float(getattr(getattr(scenario, "controller", None), "field_magnitude", 5e-3) or 5e-3)
+    tau_ref = max([np.linalg.norm(m.moment_B) * B_ref for m in magnets] + [1e-7])
+    force_scale = opt.force_scale or L_ref / f_ref
+    torque_scale = opt.torque_scale or L_ref / tau_ref
+    max_length = opt.arrow_clip * L_ref
+    arrow_radius = max(0.02 * L_ref, 5e-4)
+    marker = max(0.05 * L_ref, 1e-3)
+
+    if opt.contact_forces:
+        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+
+        viz.contact = ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
+            publish_period=opt.publish_period, prefix="drake/contact_forces", color=CONTACT_RGBA,
+            newtons_per_meter=1.0 / force_scale,
+            newton_meters_per_meter=1.0 / torque_scale, force_threshold=1e-3 * f_ref,
+            moment_threshold=1e-3 * tau_ref, radius=arrow_radius))
+
+    # Static scene: coils, fixed magnets, sensors, desired paths.
+    extent = _draw_sources(meshcat, bindings)
+    extent += _draw_sensors(meshcat, sensors)
+    focus = []
+    for name, model in trajectories.items():
+        pts = sample_trajectory(model)
+        focus += list(pts)
+        if len(pts) >= 2:
+            meshcat.SetLine(f"{ROOT}/path/{name}", np.ascontiguousarray(pts.T), 2.0, PATH_RGBA)
+    for h in robots.values():
+        cfg = getattr(h, "config", None)
+        if cfg is not None and hasattr(cfg, "initial_pose"):
+            focus.append(np.asarray(cfg.initial_pose.position, float))
+    scene = list(focus) + extent
+    for a in getattr(scenario, "actuators", ()) or ():
+        bp = getattr(a, "base_pose", None)
+        if bp is not None:
+            scene += [np.asarray(bp.position, float), np.asarray(bp.position, float) + [0, 0, 0.5]]
+    if opt.camera is not None and (focus or scene):
+        focus_arr = np.array(focus if focus else scene)
+        _set_camera(meshcat, focus_arr, np.array(scene if opt.camera == "scene" and scene else focus_arr))
+
+    # Dynamic overlay: arrows, desired markers, trails, read-outs.
+    robot_bodies = {n: (int(h.body.index()), np.asarray(h.moment_B, float)) for n, h in robots.items()}
+    trails = [_Tracked(n, int(h.body.index())) for n, h in robots.items()]
+    cap_bodies = {b for b, _ in robot_bodies.values()}
+    trails += [_Tracked(m.name, int(m.body_index), np.asarray(m.p_BM, float)) for m in magnets
+               if int(m.body_index) not in cap_bodies]
+    duration = getattr(getattr(scenario, "simulation", None), "duration", 10.0)
+    specs = _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref) if opt.readouts else []
+    for label, lo, hi, step in specs:
+        meshcat.AddSlider(label, lo, hi, step, lo)
+    viz.readouts = [s[0] for s in specs]
+    overlay = builder.AddSystem(MagdrakeOverlay(
+        meshcat, magnets, trails, trajectories, robot_bodies, opt, force_scale, torque_scale, max_length,
+        arrow_radius, marker, events=events, readouts=specs))
+    builder.Connect(plant.get_body_poses_output_port(), overlay.GetInputPort("body_poses"))
+    if magnets:
+        for g_name in ("magnet_force", "magnet_torque", "magnet_field"):
+            builder.Connect(wrench.GetOutputPort(g_name), overlay.GetInputPort(g_name))
+    viz.overlay = overlay
+
+    grid = opt.field_grid
+    if grid is not None and bindings:
+        fg = builder.AddSystem(FieldGridArrows(meshcat, bindings, grid, radius=0.5 * arrow_radius))
+        builder.Connect(plant.get_body_poses_output_port(), fg.GetInputPort("body_poses"))
+        _connect_commands(builder, wrench, fg, bindings)
+        viz.field_grid = fg
+    return viz
+
+
+def _connect_commands(builder, wrench, fg: FieldGridArrows, bindings):
+    """Feed the field grid the same commands as the wrench (found in the builder's connection map)."""
+    cmap = builder.connection_map()
+    for sb in bindings:
+        if sb.source.n_inputs == 0:
+            continue
+        name = sb.source.name
+        if wrench is None:
+            raise ValueError(f"field_grid: source '{name}' is current-driven; pass wrench= to find its command")
+        idx = wrench.get_command_input_port(name).get_index()
+        src = next((v for (sys, i), v in cmap.items() if int(i) == int(idx) and
+                    (sys is wrench or sys.get_name() == wrench.get_name())), None)
+        if src is None:
+            raise ValueError(f"field_grid: the command input of source '{name}' is not connected yet "
+                             "(call add_visualization after the commands are wired)")
+        out_sys, out_idx = src
+        builder.Connect(out_sys.get_output_port(int(out_idx)), fg.get_command_input_port(name))
+
+
+# ---------------------------------------------------------------------------------------------
+# Headless browser screenshot (tests, thumbnails)
+# ---------------------------------------------------------------------------------------------
+def find_chromium() -> Optional[str]:
+    """Path of a Chromium executable (Debian's /usr/bin/chromium first), or None."""
+    for p in ("/usr/bin/chromium", "/usr/bin/chromium-browser"):
+        if Path(p).is_file():
+            return p
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def screenshot_html(url: str, png, *, window=(1280, 800), budget_ms: int = 15000, chromium: str | None = None,
+                    timeout: float = 120.0) -> Path:
+    """Render ``url`` (``file://...`` or ``http://localhost...``) in headless Chromium and save a PNG.
+
+    Software WebGL (SwiftShader), no network services; ``budget_ms`` of virtual time lets the page
+    load its embedded assets and draw. Raises FileNotFoundError without Chromium, RuntimeError when
+    no screenshot was written.
+    """
+    exe = chromium or find_chromium()
+    if exe is None:
+        raise FileNotFoundError("screenshot_html: Chromium not found (apt-get install chromium)")
+    png = Path(png).resolve()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    if png.exists():
+        png.unlink()
+    with tempfile.TemporaryDirectory(prefix="magdrake-chromium-") as profile:
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+               "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage", "--hide-scrollbars",
+               f"--user-data-dir={profile}", f"--screenshot={png}", f"--window-size={window[0]},{window[1]}",
+               f"--virtual-time-budget={int(budget_ms)}", url]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if not png.is_file():
+        raise RuntimeError(f"screenshot_html: Chromium wrote no screenshot (exit {proc.returncode}): "
+                           f"{proc.stderr[-2000:]}")
+    return png

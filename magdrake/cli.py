@@ -3,6 +3,7 @@
   magdrake list                               bundled scenarios, one line each
   magdrake check SCENARIO [--set k=v ...]     validate without running
   magdrake run [SCENARIO] [--out DIR] [--set k=v ...] [--duration S] [--meshcat] [--realtime R] [--replay]
+  magdrake sweep STUDY [--workers N | --scheduler ADDRESS] [--out DIR] [--resume]
   magdrake report RUN_DIR [RUN_DIR ...] [--out FILE]
   magdrake export RUN_DIR --format parquet|csv [--out PATH]
   magdrake anatomy inspect FILE [--scale S] [--unit mm]
@@ -166,6 +167,12 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     r.set_defaults(func=_cmd_run)
 
+    sw = sub.add_parser("sweep", help="run a design study (parameter sweep or optimisation) on Dask",
+                        add_help=False)
+    sw.add_argument("sweep_args", nargs=argparse.REMAINDER,
+                    help="STUDY [--workers N | --scheduler ADDRESS] [--out DIR] [--resume] (see 'magdrake sweep -h')")
+    sw.set_defaults(func=lambda args: __import__("magdrake.sweep", fromlist=["sweep_main"]).sweep_main(args.sweep_args))
+
     rp = sub.add_parser("report", help="write report.html for a run, or a comparison of several runs")
     rp.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     rp.add_argument("--out", help="HTML file to write (default: in the run folder / the runs' parent)")
@@ -200,6 +207,11 @@ def main(argv=None) -> int:
     from .builder import BuildError
     from .scenario_io import ScenarioError
 
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["sweep"]:  # its own option parser (magdrake/sweep.py)
+        from .sweep import sweep_main
+
+        return sweep_main(argv[1:])
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -569,7 +569,10 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         from .systems.visualization import add_visualization
         handles["viz"] = add_visualization(builder, plant, scene_graph, meshcat, scenario=s, wrench=wrench,
                                            bindings=bindings, trajectories=trajectories, robots=robots,
-                                           out_dir=out_dir, events=events)
+                                           out_dir=out_dir, events=events,
+                                           sensors=tracking["array"] if tracking is not None else None,
+                                           estimates={tracking["robot"]: tracking["estimator"].GetOutputPort("poses")}
+                                           if tracking is not None else None)
 
     diagram = builder.Build()
     diagram.set_name(s.name)

@@ -82,6 +82,7 @@ DESIRED_RGBA = Rgba(0.1, 0.75, 0.2, 1.0)
 FIELD_RGBA = Rgba(0.55, 0.2, 0.75, 1.0)
 CONTACT_RGBA = Rgba(0.95, 0.75, 0.0, 1.0)
 SENSOR_RGBA = Rgba(0.1, 0.5, 0.9, 1.0)
+ESTIMATE_RGBA = Rgba(0.0, 0.8, 0.9, 1.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -320,7 +321,9 @@ class MagdrakeOverlay(LeafSystem):
     """Arrows of the magnetic force and torque on each robot magnet, desired-pose markers, trails, read-outs.
 
     Inputs: ``body_poses`` (plant body poses), ``magnet_force``, ``magnet_torque``, ``magnet_field``
-    (3M each, world frame; the ``MagneticWrench`` outputs, absent when M = 0). Desired poses come
+    (3M each, world frame; the ``MagneticWrench`` outputs, absent when M = 0), and
+    ``estimate_<robot>`` (6: [p (m), m_hat], an estimator's ``poses`` output) per tracked robot,
+    drawn as a cyan marker and heading. Desired poses come
     from the trajectory models directly (``evaluate(t)``). No outputs; a periodic publish every
     ``options.publish_period`` and an initialisation publish (t = 0 frame).
     """
@@ -328,7 +331,7 @@ class MagdrakeOverlay(LeafSystem):
     def __init__(self, meshcat, magnets: Sequence, trails: Sequence[_Tracked], trajectories: dict,
                  robot_bodies: dict, options: VisualizationOptions, force_scale: float, torque_scale: float,
                  max_length: float, arrow_radius: float, marker_radius: float, events=None,
-                 readouts: Sequence[tuple] = ()):
+                 readouts: Sequence[tuple] = (), estimates: Sequence[str] = ()):
         super().__init__()
         self.set_name("meshcat_overlay")
         self._meshcat = meshcat
@@ -344,6 +347,7 @@ class MagdrakeOverlay(LeafSystem):
         self._readouts = list(readouts)
         M = len(self._magnets)
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._estimates = {n: self.DeclareVectorInputPort(f"estimate_{n}", 6) for n in estimates}
         self._ports = {}
         if M:
             for g in ("magnet_force", "magnet_torque", "magnet_field"):
@@ -363,7 +367,7 @@ class MagdrakeOverlay(LeafSystem):
 
     def _on_init(self, context):
         m = self._meshcat
-        for sub in ("force", "torque", "desired", "trail"):
+        for sub in ("force", "torque", "desired", "trail", "estimate"):
             m.Delete(f"{ROOT}/{sub}")
         r = self._arrow_radius
         self._force = {k.name: _Arrow(m, f"{ROOT}/force/{k.name}", r, FORCE_RGBA) for k in self._magnets}
@@ -372,6 +376,10 @@ class MagdrakeOverlay(LeafSystem):
         for name in self._trajectories:
             m.SetObject(f"{ROOT}/desired/{name}/point", Sphere(self._marker_radius), DESIRED_RGBA)
             self._heading[name] = _Arrow(m, f"{ROOT}/desired/{name}/heading", 0.5 * r, DESIRED_RGBA)
+        self._est_heading = {}
+        for name in self._estimates:
+            m.SetObject(f"{ROOT}/estimate/{name}/point", Sphere(self._marker_radius), ESTIMATE_RGBA)
+            self._est_heading[name] = _Arrow(m, f"{ROOT}/estimate/{name}/heading", 0.5 * r, ESTIMATE_RGBA)
         self._reset()
         return self._on_publish(context)
 
@@ -396,6 +404,13 @@ class MagdrakeOverlay(LeafSystem):
             desired[name] = (np.asarray(pd, float), np.asarray(hd, float))
             self._meshcat.SetTransform(f"{ROOT}/desired/{name}/point", RigidTransform(desired[name][0]), t)
             self._heading[name].update(desired[name][0], desired[name][1], 0.5 * self.max_length / self._opt.arrow_clip, t)
+        estimated = {}
+        for name, port in self._estimates.items():
+            x = np.asarray(port.Eval(context), float)
+            estimated[name] = x
+            if np.all(np.isfinite(x[:3])):
+                self._meshcat.SetTransform(f"{ROOT}/estimate/{name}/point", RigidTransform(x[:3]), t)
+            self._est_heading[name].update(x[:3], x[3:], 0.5 * self.max_length / self._opt.arrow_clip, t)
         if t >= self._next_trail - 1e-9:
             self._next_trail = t + self._opt.trail_period
             for tr in self._trails:
@@ -403,7 +418,7 @@ class MagdrakeOverlay(LeafSystem):
                 self._grow_trail(tr.name, X.translation() + X.rotation().matrix() @ tr.p_BM, t)
         if self._opt.readouts and self._readouts and t >= self._next_readout - 1e-9:
             self._next_readout = t + self._opt.readout_period
-            self._update_readouts(context, t, poses, desired)
+            self._update_readouts(context, t, poses, desired, estimated)
         return EventStatus.Succeeded()
 
     # -- trail: the head chunk is redrawn live; full chunks are frozen and revealed in the replay --
@@ -438,7 +453,7 @@ class MagdrakeOverlay(LeafSystem):
                 self._freeze_chunk(tr.name, t)
         self._finished = True
 
-    def _update_readouts(self, context, t, poses, desired):
+    def _update_readouts(self, context, t, poses, desired, estimated):
         values = {"sim time [s]": t}
         if self._events is not None:
             values["warnings"] = float(len(getattr(self._events, "events", ())))
@@ -451,6 +466,9 @@ class MagdrakeOverlay(LeafSystem):
             h = X.rotation().matrix() @ mB
             c = float(np.dot(h, hd) / max(np.linalg.norm(h) * np.linalg.norm(hd), 1e-300))
             values[f"{name} head [deg]"] = math.degrees(math.acos(min(1.0, max(-1.0, c))))
+        for name, x in estimated.items():
+            if name in self._robot_bodies:
+                values[f"{name} est err [mm]"] = 1e3 * float(np.linalg.norm(poses[self._robot_bodies[name][0]].translation() - x[:3]))
         if self._magnets:
             B = np.asarray(self._ports["magnet_field"].Eval(context)).reshape(-1, 3)
             f = np.asarray(self._ports["magnet_force"].Eval(context)).reshape(-1, 3)
@@ -588,7 +606,7 @@ def _set_camera(meshcat, focus: np.ndarray, scene: np.ndarray):
     r = max(float(np.max(np.linalg.norm(scene - target, axis=1))), 0.05)
     d = np.array([0.55, -0.85, 0.55])
     d /= np.linalg.norm(d)
-    dist = 1.3 * r / math.tan(math.radians(75.0) / 2)  # meshcat's default vertical field of view: 75 deg
+    dist = 0.8 * r / math.tan(math.radians(75.0) / 2)  # meshcat's default vertical field of view: 75 deg
     meshcat.SetCameraPose(target + dist * d, target)
 
 
@@ -624,13 +642,14 @@ class MeshcatVisualization:
         return path
 
 
-def _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref) -> list:
+def _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref, estimates=()) -> list:
     specs = [("sim time [s]", 0.0, max(float(duration), 1e-3), 1e-3)]
     if events is not None:
         specs.append(("warnings", 0.0, 1000.0, 1.0))
     for name in trajectories:
         if name in robot_bodies:
             specs += [(f"{name} err [mm]", 0.0, 100.0, 1e-3), (f"{name} head [deg]", 0.0, 180.0, 1e-2)]
+    specs += [(f"{name} est err [mm]", 0.0, 100.0, 1e-3) for name in estimates if name in robot_bodies]
     for k in magnets:
         specs += [(f"{k.name} |B| [mT]", 0.0, 200.0, 1e-3), (f"{k.name} |f| [mN]", 0.0, 1e3 * 20 * f_ref, 1e-3),
                   (f"{k.name} |tau| [uNm]", 0.0, 1e6 * 20 * tau_ref, 1e-2)]
@@ -638,7 +657,7 @@ def _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref,
 
 
 def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wrench=None, bindings=None,
-                      trajectories=None, robots=None, out_dir=None, events=None, sensors=None,
+                      trajectories=None, robots=None, out_dir=None, events=None, sensors=None, estimates=None,
                       options: VisualizationOptions | None = None) -> MeshcatVisualization:
     """Add the Meshcat view of a magdrake diagram to ``builder`` (after all other connections).
 
@@ -646,7 +665,8 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     ``bindings``: its ``SourceBinding`` list (coils drawn, field grid); ``trajectories``: robot name
     -> trajectory model; ``robots``: robot name -> ``CapsuleHandle``; ``events``: the run's
     ``EventLog`` (warning count read-out); ``sensors``: a ``SensorArray`` / ``MagneticSensorArray``
-    / (n, 3) positions. ``out_dir`` is accepted for symmetry with the builder (the replay path is
+    / (n, 3) positions; ``estimates``: robot name -> an estimator's ``poses`` output port (6: p,
+    m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with the builder (the replay path is
     chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
     """
     opt = options or VisualizationOptions()
@@ -724,14 +744,18 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     trails += [_Tracked(m.name, int(m.body_index), np.asarray(m.p_BM, float)) for m in magnets
                if int(m.body_index) not in cap_bodies]
     duration = getattr(getattr(scenario, "simulation", None), "duration", 10.0)
-    specs = _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref) if opt.readouts else []
+    estimates = dict(estimates or {})
+    specs = (_readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref, estimates)
+             if opt.readouts else [])
     for label, lo, hi, step in specs:
         meshcat.AddSlider(label, lo, hi, step, lo)
     viz.readouts = [s[0] for s in specs]
     overlay = builder.AddSystem(MagdrakeOverlay(
         meshcat, magnets, trails, trajectories, robot_bodies, opt, force_scale, torque_scale, max_length,
-        arrow_radius, marker, events=events, readouts=specs))
+        arrow_radius, marker, events=events, readouts=specs, estimates=list(estimates)))
     builder.Connect(plant.get_body_poses_output_port(), overlay.GetInputPort("body_poses"))
+    for name, port in estimates.items():
+        builder.Connect(port, overlay.GetInputPort(f"estimate_{name}"))
     if magnets:
         for g_name in ("magnet_force", "magnet_torque", "magnet_field"):
             builder.Connect(wrench.GetOutputPort(g_name), overlay.GetInputPort(g_name))

@@ -1,12 +1,157 @@
 """Scenario settings of continuum-robot control (teleoperation, autonomous navigation).
 
 Kept apart from ``scenario.py`` so that the rod capability can grow without touching the rest;
-``Scenario.rod_control`` holds one of these.
+``Scenario.rod_control`` holds one :class:`RodControlConfig`.  The wiring is in
+:mod:`magdrake.rod_builder`, the systems in :mod:`magdrake.systems.rod_control`.
+
+Command vector (every input device, docs/continuum_robot.md "Control"): ``[insertion, d_x, d_y,
+d_z]``; insertion is a speed (m/s) or a position (m) and d the commanded field direction
+(``steering: field``) or desired tip heading (``steering: heading``).  Command files (CSV) carry
+the same columns: ``time_s, insertion_m_per_s`` (or ``insertion_m``), ``field_x, field_y,
+field_z`` (or ``heading_x ...``).
+
+This module must not use ``from __future__ import annotations``: the scenario loader resolves
+the field types in ``scenario.py``'s namespace.
 """
+import math
 from dataclasses import dataclass, field
+from typing import List
+
+
+def _f(default, unit: str = "", doc: str = "", **checks):
+    """A dataclass field with a default value and validation metadata (as scenario._f)."""
+    meta = dict(unit=unit, doc=doc, **checks)
+    if isinstance(default, list):
+        value = list(default)
+        return field(default_factory=lambda: list(value), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+#: Controller kinds.
+ROD_CONTROL_KINDS = ["none", "teleoperation", "autonomous"]
+#: Teleoperation input devices: a command file, Meshcat keyboard/sliders, or the scripted
+#: operator that aims at the anatomy's targets (used to produce the bundled replay files).
+ROD_INPUTS = ["replay", "keyboard", "operator"]
 
 
 @dataclass
 class RodControlConfig:
-    kind: str = field(default="none", metadata=dict(unit="", doc="continuum-robot controller",
-                                                     choices=["none"]))
+    """Control of one continuum robot (paper section III.C.2).
+
+    ``teleoperation``: an input device commands advancement and the field direction
+    (``steering: field``, open-loop field of ``field_magnitude`` at the tip: paper validation I
+    and use case I) or the desired tip heading (``steering: heading``, orientation PID, eq. 31).
+    ``autonomous``: constant insertion speed along a path; desired heading = path tangent at
+    the tip's arc length; orientation PID -> torque (eq. 31); allocation to coil currents
+    (eq. 34, bounded) or to the arm-held magnet's pose (eq. 33); ``force: lateral`` adds a
+    gradient force towards the path when the actuator has enough independent components.
+    """
+
+    kind: str = _f("none", "", "continuum-robot controller", choices=ROD_CONTROL_KINDS)
+    robot: str = _f("", "", "continuum robot it drives ('' = the first one); others are held")
+    actuator: str = _f("", "", "magnetic actuator it drives ('' = the only coil set or arm magnet)")
+    input: str = _f("replay", "", "teleoperation input device", choices=ROD_INPUTS)
+    replay_file: str = _f("", "", "command CSV for input 'replay': an absolute path, a path relative to the "
+                          "working directory, or a file name in magdrake/scenarios/")
+    steering: str = _f("field", "", "meaning of the commanded direction: the field direction at the tip "
+                       "(open loop) or the desired tip heading (orientation PID)", choices=["field", "heading"])
+    force: str = _f("none", "", "force rows of the allocation: uncontrolled, driven to zero, or lateral "
+                    "position control towards the path", choices=["none", "zero", "lateral"])
+    field_magnitude: float = _f(2.9e-3, "T", "field magnitude at the tip in field steering", gt=0.0, max=1.0)
+    initial_direction: List[float] = _f([], "", "command direction before the first command ([] = entry axis)")
+    # Insertion drive.
+    max_insertion_speed: float = _f(0.05, "m/s", "speed limit of the insertion drive", gt=0.0)
+    min_insertion: float = _f(0.0, "m", "retraction limit of the insertion coordinate", min=0.0)
+    max_insertion: float = _f(0.0, "m", "advance limit of the insertion coordinate (0: none)", min=0.0)
+    insertion_speed: float = _f(0.02, "m/s", "advance speed of the keyboard, the operator and autonomous mode",
+                                gt=0.0)
+    # Keyboard (Meshcat).
+    key_angle_step_deg: float = _f(5.0, "deg", "field angle change per key press (Meshcat sliders)", gt=0.0,
+                                   max=90.0)
+    # Autonomous path.
+    path: str = _f("anatomy", "", "path source for autonomous mode (and the operator's target order)",
+                   choices=["anatomy", "waypoints"])
+    waypoints: List[List[float]] = _f([], "m", "path points in world (path 'waypoints'); the first is where the "
+                                      "tip is at zero arc length")
+    path_degree: int = _f(3, "", "B-spline degree of the waypoint path", min=1, max=5)
+    path_target: str = _f("", "", "anatomy target the autonomous path leads to (its centerline from the entry)")
+    # Orientation PID (eq. 31) and lateral position PID (eq. 26 on the lateral error).
+    kp: float = _f(2e-4, "N*m/rad", "orientation PID proportional gain", min=0.0)
+    ki: float = _f(4e-4, "N*m/(rad*s)", "orientation PID integral gain", min=0.0)
+    kd: float = _f(0.0, "N*m*s/rad", "orientation PID derivative gain", min=0.0)
+    max_torque: float = _f(1e-3, "N*m", "clamp of the desired torque norm", gt=0.0)
+    lateral_kp: float = _f(0.05, "N/m", "lateral position PID proportional gain", min=0.0)
+    lateral_ki: float = _f(0.0, "N/(m*s)", "lateral position PID integral gain", min=0.0)
+    lateral_kd: float = _f(0.0, "N*s/m", "lateral position PID derivative gain", min=0.0)
+    max_force: float = _f(2e-3, "N", "clamp of the desired lateral force norm", gt=0.0)
+    # Allocation weights and the arm allocation.
+    force_scale: float = _f(1e-4, "N", "force that weighs as much as field_magnitude (or the torque scale) in the "
+                            "allocation", gt=0.0)
+    damping: float = _f(0.05, "", "maximum damping of the damped least-squares arm allocation", min=0.0)
+    max_joint_speed: float = _f(1.0, "rad/s", "joint increment limit of the arm allocation", gt=0.0)
+    manipulability_threshold: float = _f(1e-3, "m^3", "arm manipulability below which a singularity event "
+                                         "is raised", min=0.0)
+    posture_gain: float = _f(0.05, "", "per-step pull of the arm towards its initial joints in the task "
+                             "null space", min=0.0, max=1.0)
+    allocation_iterations: int = _f(1, "", "arm allocation steps per control tick", min=1, max=50)
+    # Geometry and metrics.
+    anatomy: str = _f("", "", "bundled anatomy whose targets, entry and centerlines are used for geometry and "
+                      "metrics (no contact; '' = environment.anatomy if it is a bundled anatomy)")
+    anatomy_position: List[float] = _f([0.0, 0.0, 0.0], "m", "pose of rod_control.anatomy in world: position "
+                                       "(environment.pose applies to environment.anatomy)", length=3)
+    anatomy_rpy_deg: List[float] = _f([0.0, 0.0, 0.0], "deg", "pose of rod_control.anatomy: roll, pitch, yaw",
+                                      length=3)
+    targets: List[str] = _f([], "", "anatomy targets, in the operator's order ([] = all, sorted)")
+    target_radius: float = _f(0.004, "m", "a target is reached when the tip comes within this distance",
+                              gt=0.0)
+    reference_direction: List[float] = _f([], "", "reference of the bending angle ([] = the entry axis)")
+    introducer_length: float = _f(0.0, "m", "rigid straight guide tube ending where the tip is at zero "
+                                  "insertion, so the rod bends only beyond it (0: none)", min=0.0)
+    introducer_clearance: float = _f(2.5e-4, "m", "radial gap between the rod and the guide", gt=0.0)
+    # Scripted operator (input 'operator').
+    operator_retract_speed: float = _f(0.04, "m/s", "operator's retraction speed between targets", gt=0.0)
+    operator_home_insertion: float = _f(-1.0, "m", "insertion the operator retracts to between targets "
+                                        "(< 0: the initial insertion)")
+    operator_target_timeout: float = _f(20.0, "s", "operator gives a target up after this long", gt=0.0)
+    operator_dwell: float = _f(0.5, "s", "operator's pause at a reached target and after retracting", min=0.0)
+
+    def validate(self):
+        """Cross-field checks at load time (the command file is parsed here too)."""
+        out = []
+        for name in ("initial_direction", "reference_direction"):
+            v = getattr(self, name)
+            if v and (len(v) != 3 or not math.sqrt(sum(x * x for x in v)) > 1e-12):
+                out.append(f"{name}: expected a non-zero 3-vector or [], got {v}")
+        for j, w in enumerate(self.waypoints):
+            if len(w) != 3:
+                out.append(f"waypoints[{j}]: expected 3 values (x, y, z in m), got {len(w)}")
+        if 0.0 < self.max_insertion <= self.min_insertion:
+            out.append(f"max_insertion: must be > min_insertion ({self.min_insertion} m), got {self.max_insertion}")
+        if self.kind == "none":
+            return out
+        if self.kind == "teleoperation" and self.input == "replay":
+            if not self.replay_file:
+                out.append("replay_file: input 'replay' needs a command CSV file")
+            else:
+                from .systems.rod_control import CommandFileError, read_command_file, resolve_command_file
+
+                try:
+                    table = read_command_file(resolve_command_file(self.replay_file))
+                except (CommandFileError, FileNotFoundError) as exc:
+                    out.append(f"replay_file: {exc}")
+                else:
+                    if table.direction_kind != self.steering:
+                        out.append(f"replay_file: its direction columns are {table.direction_kind} directions but "
+                                   f"steering is '{self.steering}'")
+        if self.kind == "teleoperation" and self.input == "operator" and self.steering != "field":
+            out.append("steering: the scripted operator commands field directions; use steering 'field'")
+        if self.kind == "autonomous":
+            if self.steering != "heading":
+                out.append("steering: autonomous mode steers the tip heading; use steering 'heading'")
+            if self.path == "waypoints" and len(self.waypoints) < 2:
+                out.append(f"waypoints: path 'waypoints' needs at least 2 points, got {len(self.waypoints)}")
+            if self.path == "anatomy" and not self.path_target:
+                out.append("path_target: path 'anatomy' needs the name of an anatomy target")
+        if self.force == "lateral" and self.kind != "autonomous":
+            out.append("force: lateral position control needs a path (kind 'autonomous')")
+        return out

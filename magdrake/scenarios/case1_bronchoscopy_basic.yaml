@@ -1,0 +1,59 @@
+# Paper use case I (bronchoscopy), basic configuration: a 600 mm magnetic bronchoscope
+# (OD 2.0 mm, ID 1.5 mm, E 100 MPa, tip magnet 0.03 A m^2; Table IV) steered by a UR5-held
+# 350 A m^2 magnet that sets a 12 G field at the tip in the commanded direction (open-loop field,
+# force not controlled, as in the paper), 33 Hz, teleoperated: advancement and the field direction are
+# replayed from case1_bronchoscopy_basic_commands.csv, recorded from the scripted operator
+# (rod_control.input: operator) aiming at the four targets of the bundled bronchial tree
+# (55, 80, 80 and 110 deg of tip deflection needed through the airways).
+#
+# NO LUMEN CONTACT YET: the bronchial tree is used for geometry and metrics only (targets, entry);
+# the bronchoscope moves in free space.  A 50 mm rigid introducer ends at the trachea entry, so
+# the scope bends only beyond it (its free length = the insertion coordinate, as the paper's
+# simulator deploys the rod through a fixed point).  Friction 0.015 and contact distance 2 mm
+# are the paper's; here they act only in the introducer.  The trachea is vertical (+z cranial,
+# gravity along the insertion), the bending reference is the vertical entry axis.
+# Density 1100 kg/m^3 (polymer tube; the paper gives none).  Our stiffness is the tube's true
+# E I (the reference simulator's was 1/16 of it): see docs/continuum_robot.md for why the
+# bending angles are smaller than the paper's.
+name: case1_bronchoscopy_basic
+description: "bronchoscope, 12 G arm-held magnet, tip 0.03 A m^2: teleoperated replay at four targets (paper case I, basic)"
+simulation:
+  duration: 24.0
+  time_step: 0.002
+  control_rate: 33.0
+  log_rate: 33.0
+environment:
+  anatomy: none
+  friction: 0.015
+  contact_distance: 0.002
+robots:
+- !ContinuumRobot
+  name: bronchoscope
+  length: 0.6
+  outer_diameter: 2.0e-3
+  inner_diameter: 1.5e-3
+  youngs_modulus: 100.0e6
+  density: 1100.0
+  n_segments: 30
+  tip_magnet_moment: 0.03
+  entry_pose: {position: [0, 0, 0.6], rpy_deg: [0, 90, 0]}  # +x of the rod = -z (down the trachea)
+  initial_insertion: 0.09  # tip 90 mm down the trachea
+actuators:
+- !RobotArmMagnet
+  name: arm
+  base_pose: {position: [0.3, 0.7, -0.4], rpy_deg: [0, 0, 90]}
+  initial_joints_deg: [-50.6, -60.3, 86.7, -26.4, -88.9, 90.0]  # magnet 0.31 m in front of the tip
+  magnet_moment: 350.0
+rod_control:
+  kind: teleoperation
+  input: replay
+  replay_file: case1_bronchoscopy_basic_commands.csv
+  steering: field
+  force: none
+  field_magnitude: 1.2e-3
+  force_scale: 1.0e-3
+  anatomy: bronchial_tree
+  target_radius: 0.004
+  introducer_length: 0.05
+  insertion_speed: 0.023
+  max_insertion: 0.2

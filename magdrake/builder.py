@@ -456,7 +456,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
     if rod_setup is not None:
         rod_wiring = rod_builder.connect_rods(builder, plant, s, rod_setup, wrench=wrench,
                                               current_sources=current_sources, arms=arms, events=events,
-                                              out_dir=Path(out_dir))
+                                              out_dir=Path(out_dir), meshcat=meshcat)
         for name, port in rod_wiring.command_ports.items():
             if name in command_ports:
                 raise BuildError(f"actuators: '{name}' is driven by both the capsule and the rod controller")

@@ -29,6 +29,7 @@ Paths in the Meshcat tree: ``/drake/illustration`` (plant), ``/drake/contact_for
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import subprocess
@@ -298,11 +299,11 @@ class _Arrow:
             self._visible = show
         if not show:
             return
-        shaft = max(length - self.head_length, 1e-6)
         head = min(1.0, length / self.head_length)  # short arrows: shrink the head with them
+        shaft = length - head * self.head_length
         m.SetTransform(self.path, RigidTransform(_rotation_z_to(direction), np.asarray(p, float)), t)
-        m.SetProperty(f"{self.path}/shaft", "scale", [1.0, 1.0, shaft], t)
-        m.SetTransform(f"{self.path}/head", RigidTransform(_FLIP, [0.0, 0.0, shaft + head * self.head_length]), t)
+        m.SetProperty(f"{self.path}/shaft", "scale", [1.0, 1.0, max(shaft, 1e-9)], t)
+        m.SetTransform(f"{self.path}/head", RigidTransform(_FLIP, [0.0, 0.0, length]), t)
         m.SetProperty(f"{self.path}/head/tip", "scale", [head, head, head], t)
 
 
@@ -325,7 +326,7 @@ class MagdrakeOverlay(LeafSystem):
     ``estimate_<robot>`` (6: [p (m), m_hat], an estimator's ``poses`` output) per tracked robot,
     drawn as a cyan marker and heading. Desired poses come
     from the trajectory models directly (``evaluate(t)``). No outputs; a periodic publish every
-    ``options.publish_period`` and an initialisation publish (t = 0 frame).
+    ``options.publish_period``, an initialisation publish (t = 0 frame) and a forced publish.
     """
 
     def __init__(self, meshcat, magnets: Sequence, trails: Sequence[_Tracked], trajectories: dict,
@@ -354,6 +355,7 @@ class MagdrakeOverlay(LeafSystem):
                 self._ports[g] = self.DeclareVectorInputPort(g, 3 * M)
         self.DeclareInitializationPublishEvent(self._on_init)
         self.DeclarePeriodicPublishEvent(options.publish_period, 0.0, self._on_publish)
+        self.DeclareForcedPublishEvent(self._on_publish)
         self.last_time = 0.0
         self._reset()
 
@@ -507,6 +509,7 @@ class FieldGridArrows(LeafSystem):
                 self._cmd[sb.source.name] = self.DeclareVectorInputPort(f"{sb.source.name}_command", sb.source.n_inputs)
         self.DeclareInitializationPublishEvent(self._on_init)
         self.DeclarePeriodicPublishEvent(grid.period, 0.0, self._on_publish)
+        self.DeclareForcedPublishEvent(self._on_publish)
 
     def get_command_input_port(self, name):
         return self._cmd[name]
@@ -669,17 +672,18 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with the builder (the replay path is
     chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
     """
-    opt = options or VisualizationOptions()
+    opt = dataclasses.replace(options) if options is not None else VisualizationOptions()
+    outputs = getattr(scenario, "outputs", None)
     if opt.replay is None:
-        opt.replay = bool(getattr(getattr(scenario, "outputs", None), "replay", False))
+        opt.replay = bool(getattr(outputs, "replay", False))
+    if opt.field_grid is None:
+        opt.field_grid = _field_grid_from_config(getattr(outputs, "field_grid", None))
     trajectories = dict(trajectories or {})
     robots = dict(robots or {})
     bindings = list(bindings if bindings is not None else (wrench.sources if wrench is not None else ()))
     magnets = list(wrench.magnets) if wrench is not None else []
 
     meshcat.Delete(ROOT)
-    for name in meshcat.GetSliderNames():
-        meshcat.DeleteSlider(name)
     if opt.replay:
         meshcat.DeleteRecording()
         meshcat.StartRecording(opt.replay_fps, True)
@@ -687,10 +691,10 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     viz = MeshcatVisualization(meshcat, opt, recording=bool(opt.replay))
     _make_anatomy_translucent(plant, scene_graph, opt.anatomy_alpha)
     viz.illustration = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-        publish_period=opt.publish_period, role=Role.kIllustration, prefix="drake/illustration"))
+        publish_period=opt.publish_period, role=Role.kIllustration, prefix="illustration"))
     if opt.proximity:
         viz.proximity = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-            publish_period=opt.publish_period, role=Role.kProximity, prefix="drake/proximity",
+            publish_period=opt.publish_period, role=Role.kProximity, prefix="proximity",
             visible_by_default=False, default_color=Rgba(0.8, 0.5, 0.2, 0.4)))
 
     # Scales: L_ref = 3 capsule lengths; f_ref = the heaviest capsule's weight; tau_ref = |m| B_ref.
@@ -710,7 +714,7 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
         from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 
         viz.contact = ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
-            publish_period=opt.publish_period, prefix="drake/contact_forces", color=CONTACT_RGBA,
+            publish_period=opt.publish_period, prefix="contact_forces", color=CONTACT_RGBA,
             newtons_per_meter=1.0 / force_scale,
             newton_meters_per_meter=1.0 / torque_scale, force_threshold=1e-3 * f_ref,
             moment_threshold=1e-3 * tau_ref, radius=arrow_radius))
@@ -747,7 +751,10 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     estimates = dict(estimates or {})
     specs = (_readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref, tau_ref, estimates)
              if opt.readouts else [])
+    existing = set(meshcat.GetSliderNames())
     for label, lo, hi, step in specs:
+        if label in existing:  # a previous diagram on the same Meshcat
+            meshcat.DeleteSlider(label)
         meshcat.AddSlider(label, lo, hi, step, lo)
     viz.readouts = [s[0] for s in specs]
     overlay = builder.AddSystem(MagdrakeOverlay(
@@ -768,6 +775,17 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
         _connect_commands(builder, wrench, fg, bindings)
         viz.field_grid = fg
     return viz
+
+
+def _field_grid_from_config(cfg) -> Optional[FieldGrid]:
+    """A FieldGrid from a scenario-level config object (center, size, counts[, period], enabled), if any."""
+    if cfg is None or isinstance(cfg, FieldGrid):
+        return cfg
+    if not getattr(cfg, "enabled", True):
+        return None
+    kw = {k: getattr(cfg, k) for k in ("center", "size", "counts", "period", "scale", "max_length")
+          if getattr(cfg, k, None) is not None}
+    return FieldGrid(**kw)
 
 
 def _connect_commands(builder, wrench, fg: FieldGridArrows, bindings):
@@ -800,14 +818,19 @@ def find_chromium() -> Optional[str]:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def screenshot_html(url: str, png, *, window=(1280, 800), budget_ms: int = 15000, chromium: str | None = None,
-                    timeout: float = 120.0) -> Path:
+def screenshot_html(url: str, png, *, window=(1280, 800), budget_ms: int = 1000, chromium: str | None = None,
+                    timeout: float = 90.0) -> Path:
     """Render ``url`` (``file://...`` or ``http://localhost...``) in headless Chromium and save a PNG.
 
-    Software WebGL (SwiftShader), no network services; ``budget_ms`` of virtual time lets the page
-    load its embedded assets and draw. Raises FileNotFoundError without Chromium, RuntimeError when
-    no screenshot was written.
+    Software WebGL (SwiftShader), no network services. ``budget_ms`` of virtual time lets the page
+    decode its embedded scene and draw; keep it below the length of a replay's animation (Chromium's
+    virtual time stalls once a Meshcat animation has finished; 1000 ms is enough to load a scene).
+    Raises FileNotFoundError without Chromium, RuntimeError when no screenshot was written in
+    ``timeout`` seconds (the browser's process group is then ended).
     """
+    import os
+    import signal
+
     exe = chromium or find_chromium()
     if exe is None:
         raise FileNotFoundError("screenshot_html: Chromium not found (apt-get install chromium)")
@@ -821,8 +844,15 @@ def screenshot_html(url: str, png, *, window=(1280, 800), budget_ms: int = 15000
                "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage", "--hide-scrollbars",
                f"--user-data-dir={profile}", f"--screenshot={png}", f"--window-size={window[0]},{window[1]}",
                f"--virtual-time-budget={int(budget_ms)}", url]
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)  # the browser and the renderers it started
+            proc.communicate()
+            raise RuntimeError(f"screenshot_html: Chromium did not finish in {timeout} s "
+                               f"(budget_ms={budget_ms}; too long for the page's animation?)") from None
     if not png.is_file():
-        raise RuntimeError(f"screenshot_html: Chromium wrote no screenshot (exit {proc.returncode}): "
-                           f"{proc.stderr[-2000:]}")
+        raise RuntimeError(f"screenshot_html: Chromium wrote no screenshot (exit {proc.returncode}): {err[-2000:]}")
     return png

@@ -604,6 +604,20 @@ def _draw_sensors(meshcat, sensors) -> list:
     return list(P)
 
 
+def _continuum_points(scenario) -> list:
+    """Entry points of continuum robots and the points one robot length beyond them (entry x axis)."""
+    from ..plant.capsule import pose_to_transform
+
+    pts = []
+    for r in getattr(scenario, "robots", ()) or ():
+        entry = getattr(r, "entry_pose", None)
+        if entry is None:
+            continue
+        X = pose_to_transform(entry)
+        pts += [X.translation(), X.translation() + float(getattr(r, "length", 0.0)) * X.rotation().matrix()[:, 0]]
+    return pts
+
+
 def _set_camera(meshcat, focus: np.ndarray, scene: np.ndarray):
     target = focus.mean(axis=0)
     r = max(float(np.max(np.linalg.norm(scene - target, axis=1))), 0.05)
@@ -732,6 +746,10 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
         cfg = getattr(h, "config", None)
         if cfg is not None and hasattr(cfg, "initial_pose"):
             focus.append(np.asarray(cfg.initial_pose.position, float))
+    focus += _continuum_points(scenario)
+    if not focus:  # nothing robot-specific: frame the anatomy
+        inspector = scene_graph.model_inspector()
+        focus = [inspector.GetPoseInFrame(g).translation() for g in plant.GetVisualGeometriesForBody(plant.world_body())]
     scene = list(focus) + extent
     for a in getattr(scenario, "actuators", ()) or ():
         bp = getattr(a, "base_pose", None)

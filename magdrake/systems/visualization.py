@@ -683,8 +683,8 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     -> trajectory model; ``robots``: robot name -> ``CapsuleHandle``; ``events``: the run's
     ``EventLog`` (warning count read-out); ``sensors``: a ``SensorArray`` / ``MagneticSensorArray``
     / (n, 3) positions; ``estimates``: robot name -> an estimator's ``poses`` output port (6: p,
-    m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with the builder (the replay path is
-    chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
+    m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with
+    the builder (the replay path is chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
     """
     opt = dataclasses.replace(options) if options is not None else VisualizationOptions()
     outputs = getattr(scenario, "outputs", None)

@@ -99,6 +99,15 @@ def _cmd_run(args) -> int:
         if m["message"]:
             print(f"  {m['message']}")
         print(f"results: {out}")
+    if not args.no_report:
+        try:
+            from .analysis.report import write_report
+
+            path = write_report([out])
+            if not args.quiet:
+                print(f"report: {path}")
+        except Exception as exc:  # the run's files are written; a report problem must not hide them
+            print(f"magdrake: warning: report not written: {exc}", file=sys.stderr)
     return 0 if m["status"] == "ok" else 1
 
 
@@ -165,6 +174,7 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--replay", action="store_true",
                    help="record the Meshcat view and save replay.html in the results folder (sets outputs.replay)")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    r.add_argument("--no-report", action="store_true", help="do not write report.html and plots/ at the end")
     r.set_defaults(func=_cmd_run)
 
     sw = sub.add_parser("sweep", help="run a design study (parameter sweep or optimisation) on Dask",

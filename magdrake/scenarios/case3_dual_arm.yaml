@@ -9,7 +9,7 @@
 # a magnet within ~7 cm, so two 20 A m^2 magnets cannot share the load while 15 cm apart.
 # The capsule floats in gastric fluid (buoyancy 0.0148 N as in the reference scene, viscous drag).
 name: case3_dual_arm
-description: capsule on a square path, levitated and steered by two arm-held magnets (paper case III)
+description: capsule held on the stomach wall and steered along a square by two arm-held magnets (paper case III)
 simulation:
   duration: 52.0
   time_step: 0.002

@@ -71,7 +71,7 @@ class RodControlConfig:
     # Autonomous path.
     path: str = _f("anatomy", "", "path source for autonomous mode (and the operator's target order)",
                    choices=["anatomy", "waypoints"])
-    waypoints: List[List[float]] = _f([], "m", "path points in world (path 'waypoints'); the first is where the "
+    waypoints: list[list[float]] = _f([], "m", "path points in world (path 'waypoints'); the first is where the "
                                       "tip is at zero arc length")
     path_degree: int = _f(3, "", "B-spline degree of the waypoint path", min=1, max=5)
     path_target: str = _f("", "", "anatomy target the autonomous path leads to (its centerline from the entry)")

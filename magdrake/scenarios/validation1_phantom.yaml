@@ -10,7 +10,8 @@
 # on the phantom floor (a plane, friction 0.1) and enters through a 280 mm rigid introducer
 # (the delivery guide) that ends at the inlet, so it bends only beyond the inlet.  A 29 G field
 # and a zero force cannot both hold unless the field is normal to the tip (a dipole's force
-# vanishes only there), so the allocation trades them off (force_scale) and logs both.
+# vanishes only there), so the allocation trades them off: force_scale 0.02 N keeps the field
+# near 29 G and lowers the force where it can (both are logged).
 name: validation1_phantom
 description: "catheter in the planar phantom, UR5-held 17.5 A m^2 magnet, 29 G open-loop field, zero force (paper validation I)"
 simulation:
@@ -49,7 +50,7 @@ rod_control:
   steering: field
   force: zero
   field_magnitude: 2.9e-3
-  force_scale: 5.0e-3
+  force_scale: 0.02
   anatomy: vascular_phantom
   targets: [outlet_upper, outlet_lower_straight, outlet_lower_down]
   target_radius: 0.002

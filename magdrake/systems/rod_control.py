@@ -329,8 +329,9 @@ class KeyboardCommandSource(CommandSource):
     to +speed, 0, -speed.  Sliders: "Insertion speed (mm/s)" (keys Z/C), "Bend angle (deg)"
     (keys A/D, -180..180: bidirectional bending away from the reference axis) and "Bend plane
     (deg)" (keys Q/E, the plane about the axis).  The direction is
-    ``bend_direction(axis, bend, plane, basis)``.  Works with any object offering Meshcat's
-    AddButton/GetButtonClicks/AddSlider/GetSliderValue.
+    ``bend_direction(axis, bend, plane, basis)``.  Controls already in the Meshcat (an earlier run
+    in the same session) are reused; only clicks after construction count.  Works with any object
+    offering Meshcat's AddButton/GetButtonClicks/AddSlider/GetSliderValue.
     """
 
     BUTTONS = (("Advance (W)", "KeyW", 1.0), ("Stop (X)", "KeyX", 0.0), ("Retract (S)", "KeyS", -1.0))
@@ -344,14 +345,22 @@ class KeyboardCommandSource(CommandSource):
         self.meshcat = meshcat
         self.axis = _unit(axis, "axis")
         self.basis = basis
+        buttons = set(meshcat.GetButtonNames()) if hasattr(meshcat, "GetButtonNames") else set()
+        sliders = set(meshcat.GetSliderNames()) if hasattr(meshcat, "GetSliderNames") else set()
+        clicks = {}
         for name, key, _ in self.BUTTONS:
-            meshcat.AddButton(name, key)
+            if name not in buttons:  # an existing control (an earlier run in this session) is reused
+                meshcat.AddButton(name, key)
+            clicks[name] = int(meshcat.GetButtonClicks(name))  # only clicks from now on count
         vmax_mm = 1e3 * float(max_speed)
-        meshcat.AddSlider(self.SPEED, 0.0, vmax_mm, 1.0, min(1e3 * float(speed), vmax_mm), "KeyZ", "KeyC")
-        meshcat.AddSlider(self.BEND, -180.0, 180.0, float(angle_step_deg), float(initial_bend_deg), "KeyA", "KeyD")
-        meshcat.AddSlider(self.PLANE, -180.0, 180.0, float(angle_step_deg), 0.0, "KeyQ", "KeyE")
+        for name, lo, hi, step, value, keys in (
+                (self.SPEED, 0.0, vmax_mm, 1.0, min(1e3 * float(speed), vmax_mm), ("KeyZ", "KeyC")),
+                (self.BEND, -180.0, 180.0, float(angle_step_deg), float(initial_bend_deg), ("KeyA", "KeyD")),
+                (self.PLANE, -180.0, 180.0, float(angle_step_deg), 0.0, ("KeyQ", "KeyE"))):
+            if name not in sliders:
+                meshcat.AddSlider(name, lo, hi, step, value, *keys)
         d0 = bend_direction(self.axis, initial_bend_deg, 0.0, basis)
-        memory = {"clicks": {name: 0 for name, _, _ in self.BUTTONS}, "mode": 0.0}
+        memory = {"clicks": clicks, "mode": 0.0}
         u0 = np.concatenate([[0.0], d0]) if initial_command is None else initial_command
         super().__init__(period, "velocity", direction_kind, u0, recorder=recorder, offset=offset, memory=memory)
 

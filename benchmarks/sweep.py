@@ -8,8 +8,9 @@ each an independent simulation of ``--duration`` s, about 1-2 s of wall time), r
 processes x 1 thread.  Both are warmed first (one throw-away variant each: imports and Drake's
 first-run costs), so the timed sweeps compare like with like; the cluster start-up (processes,
 imports) is reported separately.  The timed sweeps alternate serial / Dask ``--repeats`` times;
-each is printed with the CPU load other processes put on the machine meanwhile, and the pair
-with the least foreign load is summarised (the machine may be shared with other jobs).  Goal (issue 8): speed-up >= 1.8x with 2 workers on 2 cores.
+each is printed with the CPU load other processes put on the machine meanwhile, and the pairs
+during which other processes used at most QUIET_CORES cores are summarised (the machine may be
+shared with other jobs).  Goal (issue 8): speed-up >= 1.8x with 2 workers on 2 cores.
 """
 from __future__ import annotations
 
@@ -37,6 +38,9 @@ def study_text(n: int, duration: float, offset: float = 0.0) -> str:
           values: [{currents}]
         metrics: [robots.capsule.orientation_rms_deg, realtime_factor]
     """)
+
+
+QUIET_CORES = 0.15  # a timed sweep counts as quiet when other processes used at most this many cores
 
 
 class ForeignLoad:
@@ -107,10 +111,14 @@ def main(argv=None) -> int:
           f"{'speed-up':>9s}")
     for r, (s_w, s_l, d_w, d_l) in enumerate(pairs):
         print(f"{r:6d} {s_w:9.2f} {s_l:9.2f} {d_w:10.2f} {d_l:9.2f} {s_w / d_w:9.2f}")
-    s_w, s_l, d_w, d_l = min(pairs, key=lambda p: p[1] + p[3])
-    print(f"quietest pair: serial {s_w:.2f} s ({s_w / args.variants:.2f} s per variant), Dask {d_w:.2f} s "
-          f"({d_w / args.variants:.2f} s per variant): speed-up {s_w / d_w:.2f}x; with the cluster start-up "
-          f"({startup:.2f} s, once per sweep) {s_w / (d_w + startup):.2f}x")
+    quiet = [p for p in pairs if max(p[1], p[3]) <= QUIET_CORES]
+    if not quiet:
+        print(f"no pair ran on a quiet machine (foreign load <= {QUIET_CORES} cores in both): the speed-ups "
+              f"above are distorted by other jobs; run again when the machine is idle")
+    for s_w, s_l, d_w, d_l in quiet:
+        print(f"quiet pair: serial {s_w:.2f} s ({s_w / args.variants:.2f} s per variant), Dask {d_w:.2f} s "
+              f"({d_w / args.variants:.2f} s per variant): speed-up {s_w / d_w:.2f}x; with the cluster start-up "
+              f"({startup:.2f} s, once per sweep) {s_w / (d_w + startup):.2f}x")
     print(f"({desc})")
     return 0
 

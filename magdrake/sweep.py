@@ -213,7 +213,7 @@ def open_executor(workers: Optional[int] = None, scheduler: Optional[str] = None
 
     n = workers or default_worker_count()
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=":0", silence_logs=logging.ERROR)
+                           dashboard_address=":0", silence_logs=logging.CRITICAL)
     c = Client(cluster)
     try:
         ex = DaskExecutor(c, f"local Dask cluster, {n} worker process(es) x 1 thread at {cluster.scheduler_address}")

@@ -142,7 +142,8 @@ def centerline_to_target(anatomy, target: str, X_WA: RigidTransform) -> np.ndarr
     """World points of the centerline from the root entry through the branch chain to ``target``.
 
     Branches start at their parent's point ``parent_index``; the chain is cut at the centerline
-    point nearest the target, which is appended.
+    point nearest the target (or the one before it when the nearest lies beyond the target) and
+    the target is appended.
     """
     if target not in anatomy.targets:
         raise ValueError(f"rod_control.path_target: '{target}' is not a target of {anatomy.name} "
@@ -163,7 +164,9 @@ def centerline_to_target(anatomy, target: str, X_WA: RigidTransform) -> np.ndarr
         pts.append(seg if not pts else seg[1:] if np.allclose(seg[0], pts[-1][-1]) else seg)
     P = np.vstack(pts)
     k = int(np.argmin(np.linalg.norm(P - t.position, axis=1)))
-    P = np.vstack([P[:k + 1], t.position]) if np.linalg.norm(P[k] - t.position) > 1e-9 else P[:k + 1]
+    if k > 0 and (P[k] - P[k - 1]) @ (t.position - P[k]) < 0:
+        k -= 1  # the nearest point lies beyond the target: stop before it (no backward step)
+    P = np.vstack([P[:k + 1], t.position])
     keep = np.concatenate([[True], np.linalg.norm(np.diff(P, axis=0), axis=1) > 1e-9])
     return np.array([X_WA @ p for p in P[keep]])
 
@@ -418,7 +421,9 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
     moment = float(np.linalg.norm(mag.moment_B))
     X0 = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(), mag.body)
     p0, m0 = X0 @ mag.p_BM, X0.rotation().matrix() @ mag.moment_B
-    blocks = lambda f: ("field" if steering == "field" else "torque") + ("" if f == "none" else "_force")
+    torque_as_field = steering == "heading" and aname in arms and rc.arm_torque == "field"
+    blocks = lambda f: ("field" if steering == "field" or torque_as_field else "torque") + (
+        "" if f == "none" else "_force")
     refs = dict(field_ref=rc.field_magnitude, torque_ref=moment * rc.field_magnitude, force_ref=rc.force_scale)
     if aname in current_sources:
         from .models.allocation import ElectromagnetAllocator
@@ -443,7 +448,7 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
         backend, period=period, offset=dt, steering=steering, force=force, field_magnitude=rc.field_magnitude,
         initial_direction=d0, gains=(rc.kp, rc.ki, rc.kd), max_torque=rc.max_torque,
         lateral_gains=(rc.lateral_kp, rc.lateral_ki, rc.lateral_kd), max_force=rc.max_force,
-        path=wiring.path, events=events))
+        path=wiring.path, events=events, torque_as_field=torque_as_field))
     ctrl.set_name(f"{n}_controller")
     wiring.controller = ctrl
     builder.Connect(source.get_output_port(), ctrl.GetInputPort("command"))
@@ -454,8 +459,8 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
         wiring.arm_command_ports[aname] = ctrl.GetOutputPort(f"{aname}_desired_state")
     cols = [f"{n}.{c}" for c in rcs.RodController.DIAGNOSTICS]
     wiring.log_groups.append(("rod_control", cols, ctrl.GetOutputPort("diagnostics")))
-    labels = ("field" if steering == "field" else "torque", "force")
-    units = ("T" if steering == "field" else "Nm", "N")
+    labels = (wiring.mode.split("_")[0], "force")
+    units = ("T" if labels[0] == "field" else "Nm", "N")
     tcols = [f"{n}.target_{labels[k // 3]}_{'xyz'[k % 3]}_{units[k // 3]}" for k in range(ctrl.rows)]
     wiring.log_groups.append(("rod_targets", tcols, ctrl.GetOutputPort("targets")))
     for sp in specs:
@@ -493,7 +498,7 @@ def _arm_backend(scenario, rc, plant, arm, aname, p0, m0, d0, steering, force, b
             force = "none"
             alloc = make(force)
     q_init = q0
-    if steering == "field":
+    if steering == "field" or blocks("none") == "field":
         # Initial allocation: the arm starts where the initial field is met (field rows only: a
         # zero force is generally not reachable together with a field along the tip; small
         # bounded steps from the configured joints keep the arm's posture).

@@ -80,6 +80,9 @@ class RodControlConfig:
     ki: float = _f(4e-4, "N*m/(rad*s)", "orientation PID integral gain", min=0.0)
     kd: float = _f(0.0, "N*m*s/rad", "orientation PID derivative gain", min=0.0)
     max_torque: float = _f(1e-3, "N*m", "clamp of the desired torque norm", gt=0.0)
+    arm_torque: str = _f("field", "", "how an arm-held magnet realises the desired torque: as the field of "
+                         "field_magnitude with that torque on the stable side of the tip magnet, or as a pure torque "
+                         "target (eq. 33, which an anti-parallel field also meets)", choices=["field", "torque"])
     lateral_kp: float = _f(0.05, "N/m", "lateral position PID proportional gain", min=0.0)
     lateral_ki: float = _f(0.0, "N/(m*s)", "lateral position PID integral gain", min=0.0)
     lateral_kd: float = _f(0.0, "N*s/m", "lateral position PID derivative gain", min=0.0)

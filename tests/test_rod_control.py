@@ -482,3 +482,54 @@ def test_bundled_rod_scenarios_and_command_files_load():
         table = rcs.read_command_file(rcs.resolve_command_file(s.rod_control.replay_file))
         assert table.direction_kind == s.rod_control.steering == "field"
         assert table.end_time < s.simulation.duration
+
+
+def test_arm_torque_is_realised_as_a_stable_field():
+    class NullBackend:
+        kind = "arms"
+
+        def initial(self):
+            return {}
+
+        def declare_outputs(self, system, state):
+            pass
+
+    B = 2.0e-3
+    ctrl = rcs.RodController(NullBackend(), period=0.01, offset=0.0, steering="heading", force="none",
+                             field_magnitude=B, initial_direction=[1, 0, 0], torque_as_field=True)
+    assert ctrl.mode == "field"
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        m = rng.normal(size=3)
+        m *= 0.025 / np.linalg.norm(m)
+        tau = np.cross(m, rng.normal(size=3))
+        tau *= rng.uniform(0.05, 0.95) * 0.025 * B / np.linalg.norm(tau)  # reachable: |tau| < |m| B
+        b = ctrl.field_for_torque(tau, m)
+        assert np.linalg.norm(b) == pytest.approx(B, rel=1e-12)
+        assert np.cross(m, b) == pytest.approx(tau, rel=1e-9, abs=1e-18)
+        assert b @ m > 0  # the stable side: deviation below 90 deg
+    big = ctrl.field_for_torque(np.array([0.0, 0.0, 1.0]), np.array([0.025, 0.0, 0.0]))
+    assert big == pytest.approx([0.0, B, 0.0], abs=1e-15)  # saturated at 90 deg: maximum torque
+
+
+def test_centerline_path_to_a_target_runs_forward_from_the_entry():
+    from pydrake.math import RigidTransform
+
+    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.rod_builder import centerline_to_target
+
+    a = load_bundled_anatomy("bronchial_tree")
+    X = RigidTransform([0.1, 0.2, 0.3])
+    branch_points = np.vstack([b.points for b in a.branches]) + [0.1, 0.2, 0.3]
+    for name, t in a.targets.items():
+        P = centerline_to_target(a, name, X)
+        assert P[0] == pytest.approx(a.entry_points["trachea"].position + [0.1, 0.2, 0.3])
+        assert P[-1] == pytest.approx(t.position + [0.1, 0.2, 0.3])
+        d = np.diff(P, axis=0)
+        assert np.all(np.linalg.norm(d, axis=1) > 0)
+        u = d / np.linalg.norm(d, axis=1)[:, None]
+        assert np.all(np.einsum("ij,ij->i", u[1:], u[:-1]) > 0)  # no step backwards
+        for p in P[:-1]:  # every interior point is a centerline point
+            assert np.min(np.linalg.norm(branch_points - p, axis=1)) < 1e-12
+        # Its length: trachea + branch chain lengths up to the target (table in procedural.py).
+        assert np.linalg.norm(d, axis=1).sum() > 0.11

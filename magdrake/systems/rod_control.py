@@ -726,7 +726,8 @@ class RodController(LeafSystem):
 
     def __init__(self, backend, *, period: float, offset: float, steering: str, force: str,
                  field_magnitude: float, initial_direction, gains=(2e-4, 4e-4, 0.0), max_torque: float = 1e-3,
-                 lateral_gains=(0.05, 0.0, 0.0), max_force: float = 2e-3, path=None, events=None):
+                 lateral_gains=(0.05, 0.0, 0.0), max_force: float = 2e-3, path=None, events=None,
+                 torque_as_field: bool = False):
         super().__init__()
         if steering not in ("field", "heading"):
             raise ValueError(f"steering must be 'field' or 'heading', got {steering!r}")
@@ -738,7 +739,9 @@ class RodController(LeafSystem):
         self.steering, self.force, self.bmag = steering, force, float(field_magnitude)
         self.events = events
         self.path = path
-        self.mode = ("field" if steering == "field" else "torque") + ("" if force == "none" else "_force")
+        self.torque_as_field = bool(torque_as_field) and steering == "heading"
+        first = "field" if steering == "field" or self.torque_as_field else "torque"
+        self.mode = first + ("" if force == "none" else "_force")
         self.rows = 3 if force == "none" else 6
         if path is not None:
             n = max(int(math.ceil(path.total_length / 5e-4)), 2)
@@ -765,6 +768,21 @@ class RodController(LeafSystem):
                                      prerequisites_of_calc={self.all_state_ticket()})
         backend.declare_outputs(self, self._state)
 
+    def field_for_torque(self, tau, m):
+        """Field of magnitude B_ref whose torque on m is tau, on the stable side of m.
+
+        b = B_ref (cos(a) m^ + sin(a) (t^ x m^)), sin(a) = min(1, |tau| / (|m| B_ref)), so that
+        m x b = |m| B_ref sin(a) t^ = tau (saturated at a = 90 deg, the maximum torque).  A pure
+        torque target (eq. 33) is also met by a field *anti*-parallel to m, an unstable
+        equilibrium into which a permanent magnet's allocation can drift (the tip then flips).
+        """
+        nm, nt = np.linalg.norm(m), np.linalg.norm(tau)
+        mh = m / nm
+        if nt <= 1e-300:
+            return self.bmag * mh
+        a = math.asin(min(1.0, nt / (nm * self.bmag)))
+        return self.bmag * (math.cos(a) * mh + math.sin(a) * np.cross(tau / nt, mh))
+
     def closest_path_point(self, p):
         """(point, unit tangent, arc length) of the path sample closest to p."""
         k = int(np.argmin(np.einsum("ij,ij->i", self._p_grid - p, self._p_grid - p)))
@@ -784,6 +802,8 @@ class RodController(LeafSystem):
             tau = s.pid.update(orientation_error(h, d), self.period)
             mh = m / np.linalg.norm(m) if np.linalg.norm(m) > 0 else h
             first = tau - (tau @ mh) * mh
+            if self.torque_as_field:
+                first = self.field_for_torque(first, m)
         rows = [first]
         if self.force == "zero":
             rows.append(np.zeros(3))

@@ -254,6 +254,9 @@ def _controlled_magnet(handle):
 
 def _actuator(scenario, rc, current_sources, arms):
     names = list(current_sources) + list(arms)
+    if not names:
+        raise ValueError("rod_control: steering needs a coil actuator (ElectromagnetArray, HelmholtzMaxwellCoils) "
+                         "or an arm-held magnet (RobotArmMagnet); the scenario has none")
     if rc.actuator:
         if rc.actuator not in names:
             raise ValueError(f"rod_control.actuator: '{rc.actuator}' is not a coil actuator or arm magnet "

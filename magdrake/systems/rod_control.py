@@ -80,6 +80,7 @@ __all__ = [
     "CurrentBackend",
     "ArmBackend",
     "RodSignals",
+    "RodSignalSpec",
     "bend_direction",
     "angle_deg",
 ]

@@ -16,7 +16,10 @@ from pathlib import Path
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import bundled_scenarios, load_scenario
 
-CAPSULE_SCENARIOS = ["demo_capsule_helmholtz", "validation2_capsule_hm_coils", "case3_single_arm", "case3_dual_arm"]
+CAPSULE_SCENARIOS = ["demo_capsule_helmholtz", "validation2_capsule_hm_coils", "capsule_em_hover",
+                     "case3_single_arm", "case3_dual_arm", "case3_dual_arm_two_capsules", "case3_dual_arm_tracking"]
+ROD_SCENARIOS = ["validation1_phantom", "case1_bronchoscopy_basic", "case1_bronchoscopy_design1",
+                 "case1_bronchoscopy_design2"]
 
 
 def main(argv=None) -> int:
@@ -24,13 +27,16 @@ def main(argv=None) -> int:
     ap.add_argument("names", nargs="*", help="scenarios (default: the capsule scenarios)")
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per scenario")
     args = ap.parse_args(argv)
-    names = args.names or [n for n in CAPSULE_SCENARIOS if n in bundled_scenarios()]
-    print(f"{'scenario':32s} {'sim s':>6s} {'step ms':>8s} {'wall s':>8s} {'RTF':>7s}  status")
+    names = args.names or [n for n in CAPSULE_SCENARIOS + ROD_SCENARIOS if n in bundled_scenarios()]
+    print(f"{'scenario':32s} {'sim s':>6s} {'step ms':>8s} {'segments':>8s} {'wall s':>8s} {'RTF':>7s}  status")
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             s = load_scenario(name, [f"simulation.duration={args.duration}"])
             m = run_scenario(s, Path(tmp) / name)
-            print(f"{name:32s} {m['sim_time_s']:6.2f} {1e3 * s.simulation.time_step:8.2f} "
+            from magdrake.scenario import ContinuumRobot
+
+            segs = ",".join(str(r.n_segments) for r in s.robots if isinstance(r, ContinuumRobot)) or "-"
+            print(f"{name:32s} {m['sim_time_s']:6.2f} {1e3 * s.simulation.time_step:8.2f} {segs:>8s} "
                   f"{m.get('simulate_wall_time_s', float('nan')):8.2f} {m['realtime_factor'] or 0.0:7.2f}  "
                   f"{m['status']}", flush=True)
     return 0

@@ -79,3 +79,16 @@ def test_validation1_phantom_open_loop_field(tmp_path):
     assert c["allocation_mode"] == "field_force"
     assert c["n_targets_reached"] >= 1
     assert not [e for e in m["events"] if e["kind"] in ("workspace",)]
+
+
+def test_a_rod_that_blows_up_is_reported_as_diverged_with_time_and_cause(tmp_path):
+    import json
+
+    from magdrake.runner import run_scenario
+    from magdrake.scenario_io import load_scenario
+
+    s = load_scenario("validation1_phantom", ["simulation.duration=1.0", "robots[0].tip_magnet_moment=1.0e25"])
+    m = run_scenario(s, tmp_path / "run")
+    assert m["status"] == "diverged", m["message"]
+    assert " at t = " in m["message"] and m["sim_time_s"] < 1.0
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "diverged"

@@ -76,7 +76,7 @@ class Variant:
 
 VARIANTS = [
     Variant("reference", "hydroelastic_tissue", 5e-4, "(a) compliant tissue mesh, rigid rod, dt 0.5 ms"),
-    Variant("b_boxes_2ms", "wall_boxes", 2e-3, "(b)+(d) tiles 16 x 4 mm + junction spheres, dt 2 ms [default]"),
+    Variant("b_boxes_2ms", "wall_boxes", 2e-3, "(b)+(d) tiles 16 x 4 mm + junction spheres, dt 2 ms"),
     Variant("b_boxes_5ms", "wall_boxes", 5e-3, "(b)+(d) as default, dt 5 ms"),
     Variant("b_boxes_fine", "wall_boxes", 5e-4, "(b)+(d) tiles 32 x 2 mm + junction spheres, dt 0.5 ms",
             contact_kw=dict(box_sectors=32, box_spacing=0.002)),
@@ -87,7 +87,7 @@ VARIANTS = [
     Variant("c_lumen_1ms", "lumen_force", 1e-3, "(c)+(d) explicit penalty, dt 1 ms"),
     Variant("ce_lumen_x100", "lumen_force", 1e-3, "(c)+(d)+(e) penalty, mass x100, dt 1 ms", mass_scale=100.0),
     Variant("ce_lumen_x100_2ms", "lumen_force", 2e-3, "(c)+(d)+(e) penalty, mass x100, dt 2 ms", mass_scale=100.0),
-    Variant("a_hydro_tissue", "hydroelastic_tissue", 2e-3, "(a)+(d) compliant tissue, rigid rod, dt 2 ms"),
+    Variant("a_hydro_tissue", "hydroelastic_tissue", 2e-3, "(a)+(d) compliant tissue, rigid rod, dt 2 ms [default method]"),
     Variant("a_hydro_tissue_5ms", "hydroelastic_tissue", 5e-3, "(a)+(d) compliant tissue, rigid rod, dt 5 ms"),
     Variant("a_hydro_sap", "hydroelastic_tissue", 2e-3, "(a)+(d) as a_hydro_tissue but SAP approximation",
             approximation="sap"),

@@ -299,3 +299,17 @@ def test_comparison_report_shows_both_runs_side_by_side(runs, tmp_path):
     assert "robots[capsule].initial_pose.rpy_deg" in text  # the design difference
     assert len(_images(text)) == 4
     assert report_main([str(tmp_path / "missing")]) == 2
+
+
+def test_comparison_lists_each_robots_own_figures_of_merit():
+    # Design comparisons (e.g. the paper's bronchoscopy designs) need the rods' own metrics.
+    from magdrake.analysis.report import comparison_table
+
+    df = pd.DataFrame({"time_s": [0.0, 1.0], "rod.tip_x_m": [0.0, 0.01]})
+    runs = [RunData.from_frame(df, metrics={"status": "ok", "robots": {"rod": {
+        "max_bending_deg": b, "n_targets_reached": n, "targets_reached": t}}}) for b, n, t in
+        [(8.4, 0, []), (25.4, 2, ["target_2", "target_3"])]]
+    table = comparison_table(runs, labels=["basic", "design2"])
+    assert list(table.loc["rod max_bending_deg"]) == [8.4, 25.4]
+    assert list(table.loc["rod n_targets_reached"]) == [0, 2]
+    assert list(table.loc["rod targets_reached"]) == ["none", "target_2, target_3"]

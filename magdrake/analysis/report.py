@@ -393,6 +393,17 @@ def comparison_table(runs: Sequence[RunData], labels: Sequence[str] | None = Non
         for (robot, kind), row in s.iterrows():
             for c in _SUMMARY_ORDER:
                 col[f"{robot} {kind} {c}"] = row[c]
+        # Every other scalar a robot reports in metrics.json (e.g. a rod's max_bending_deg,
+        # n_targets_reached), so designs compare on their own figures of merit too.
+        for robot, entry in (r.metrics.get("robots") or {}).items():
+            for key, value in entry.items():
+                if isinstance(value, bool):
+                    value = float(value)
+                if isinstance(value, (int, float)) and key not in _SUMMARY_ORDER and not key.startswith("position_") \
+                        and not key.startswith("orientation_"):
+                    col[f"{robot} {key}"] = value
+                elif key == "targets_reached" and isinstance(value, list):
+                    col[f"{robot} targets_reached"] = ", ".join(value) if value else "none"
         data[lab] = col
     order = list(dict.fromkeys(k for col in data.values() for k in col))
     return pd.DataFrame(data, index=order)
@@ -413,6 +424,9 @@ def _comparison_metrics_html(table: pd.DataFrame) -> str:
         else:
             lab, f, u = _metric_display(key)
             name = lab
+        if any(isinstance(v, str) for v in vals):  # text rows (e.g. the targets reached)
+            rows.append([(_e(key), ""), ("", "")] + [(_e(str(v)) if v is not None else "-", "") for v in vals])
+            continue
         nums = np.array([float(v) if v is not None and not isinstance(v, str) else np.nan for v in vals])
         lower_better = metric in METRIC_LABELS and metric != "samples"
         best = np.nanmin(nums) if lower_better and np.sum(np.isfinite(nums)) >= 2 else None

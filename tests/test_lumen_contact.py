@@ -434,3 +434,17 @@ def test_hydroelastic_tissue_and_wall_tiles_agree_in_the_arch():
     _deflected_inside(cp_h, worst_h, F_h)
     _deflected_inside(cp_b, worst_b, F_b)
     assert np.linalg.norm(cp_h[-1] - cp_b[-1]) < 1.0e-3
+
+
+def test_posed_anatomy_geometry_is_transformed():
+    """from_anatomy(anatomy, X_WA): a world point X_WA p has the local point's distance and the
+    rotated normal."""
+    an = bent_tube_anatomy()
+    X = RigidTransform(RotationMatrix.MakeXRotation(0.7) @ RotationMatrix.MakeZRotation(-0.4), [0.1, -0.2, 0.95])
+    g0, g1 = LumenGeometry.from_anatomy(an), LumenGeometry.from_anatomy(an, X)
+    rng = np.random.default_rng(5)
+    P = np.array([0.012, 0.001, 0.0]) + rng.uniform(-2e-3, 2e-3, (50, 3))
+    q0 = g0.query(P, exact=True)
+    q1 = g1.query((X.GetAsMatrix4()[:3, :3] @ P.T).T + X.translation(), exact=True)
+    assert np.allclose(q1.phi, q0.phi, atol=1e-12)
+    assert np.allclose(q1.normal, (X.rotation().matrix() @ q0.normal.T).T, atol=1e-9)

@@ -150,12 +150,6 @@ def _trajectory_model(i: int, t: sc.TrajectoryConfig, h: CapsuleHandle):
         raise BuildError(f"{path}: {exc}") from None
 
 
-def ElectromagnetAllocationType():
-    from .systems.current_allocation import ElectromagnetAllocation
-
-    return ElectromagnetAllocation
-
-
 def _connect_forces(builder, plant, ports):
     if len(ports) == 1:
         builder.Connect(ports[0], plant.get_applied_spatial_force_input_port())
@@ -431,6 +425,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
             builder.Connect(ctrl_pose_port, alloc.GetInputPort("poses"))
             command_ports[aname] = alloc.GetOutputPort("currents")
             handles["allocation"] = alloc
+            handles["current_allocation"] = (aname, alloc)
         else:
             raise BuildError("controller.kind: 'capsule_pid' needs an arm-held magnet or a coil actuator")
     elif c.kind == "rolling":
@@ -535,11 +530,11 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         extra.append((f"cmd_{name}", [f"{name}.{n}_A" for n in src.input_names], port))
     for n, a in arms.items():
         extra.append((f"arm_{n}", [f"{n}.q{j + 1}_rad" for j in range(6)] + [f"{n}.magnet_{c}_m" for c in "xyz"], None))
-    if "allocation" in handles and not arms and isinstance(handles["allocation"], ElectromagnetAllocationType()):
-        aname = next(iter(current_sources))
+    if "current_allocation" in handles:
+        aname, alloc_sys = handles["current_allocation"]
         extra.append(("current_allocation", [f"{aname}.allocation_rank", f"{aname}.condition_number",
                                              f"{aname}.relative_residual", f"{aname}.saturated_coils"],
-                      handles["allocation"].GetOutputPort("diagnostics")))
+                      alloc_sys.GetOutputPort("diagnostics")))
     if "allocation" in handles and arms:
         K, R = len(arms), len([n for n in robots if n in desired_ports])
         cols = [f"{n}.manipulability" for n in arms]

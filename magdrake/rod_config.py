@@ -14,17 +14,12 @@ This module must not use ``from __future__ import annotations``: the scenario lo
 the field types in ``scenario.py``'s namespace.
 """
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List
 
+from .config_fields import _f
 
-def _f(default, unit: str = "", doc: str = "", **checks):
-    """A dataclass field with a default value and validation metadata (as scenario._f)."""
-    meta = dict(unit=unit, doc=doc, **checks)
-    if isinstance(default, list):
-        value = list(default)
-        return field(default_factory=lambda: list(value), metadata=meta)
-    return field(default=default, metadata=meta)
+
 
 
 #: Controller kinds.

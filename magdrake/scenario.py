@@ -16,18 +16,12 @@ the ``Union`` lists, so existing scenario files keep loading.
 
 import dataclasses as dc
 from dataclasses import dataclass, field
-from typing import List, Optional, Union
+from typing import List, Union
 
+from .config_fields import _f
 from .rod_config import RodControlConfig
 
 
-def _f(default, unit: str = "", doc: str = "", **checks):
-    """A dataclass field with a default value and validation metadata."""
-    meta = dict(unit=unit, doc=doc, **checks)
-    if isinstance(default, list):
-        value = list(default)
-        return field(default_factory=lambda: list(value), metadata=meta)
-    return field(default=default, metadata=meta)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from ..models.field_sources import FieldSource
 
@@ -57,6 +57,21 @@ class SourceBinding:
     body_index: Optional[object] = None
     X_BS: RigidTransform = field(default_factory=RigidTransform)
 
+    def world_pose(self, poses):
+        """(R_WS (3, 3), p_WS (3,)) of a body-carried source from the plant's body poses, or
+        (None, None) for a stationary one."""
+        if self.body_index is None:
+            return None, None
+        X_WS = poses[int(self.body_index)] @ self.X_BS
+        return X_WS.rotation().matrix(), X_WS.translation()
+
+
+def declare_command_ports(system, bindings) -> dict:
+    """Declare one ``<source>_command`` vector input port (size = input count) on ``system``
+    per current-driven source; returns {source name: port}."""
+    return {sb.source.name: system.DeclareVectorInputPort(f"{sb.source.name}_command", sb.source.n_inputs)
+            for sb in bindings if sb.source.n_inputs > 0}
+
 
 def _cross(a, b):
     """Row-wise cross product of (M, 3) arrays (numpy's cross is slow for small arrays)."""
@@ -75,11 +90,7 @@ class MagneticWrench(LeafSystem):
         M = len(self._magnets)
         self._memo = None
         self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._command_ports = {}
-        for sb in self._sources:
-            if sb.source.n_inputs > 0:
-                self._command_ports[sb.source.name] = self.DeclareVectorInputPort(
-                    f"{sb.source.name}_command", sb.source.n_inputs)
+        self._command_ports = declare_command_ports(self, self._sources)
         self.DeclareAbstractOutputPort(
             "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_forces)
@@ -139,10 +150,7 @@ class MagneticWrench(LeafSystem):
             u = None
             if sb.source.n_inputs > 0:
                 u = commands[sb.source.name]
-            R_WS = p_WS = None
-            if sb.body_index is not None:
-                X_WS = poses[int(sb.body_index)] @ sb.X_BS
-                R_WS, p_WS = X_WS.rotation().matrix(), X_WS.translation()
+            R_WS, p_WS = sb.world_pose(poses)
             src_poses.append(p_WS)
             if M:
                 b, g = sb.source.evaluate(p, u, R_WS, p_WS)

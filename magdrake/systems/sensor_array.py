@@ -46,6 +46,7 @@ from pydrake.systems.framework import LeafSystem
 
 from ..models.dipole import dipole_field
 from ..models.tracking.sensors import SensorArray
+from .magnetic_wrench import declare_command_ports
 from .magnetic_wrench import RobotMagnet, SourceBinding
 
 __all__ = ["MagneticSensorArray"]
@@ -129,11 +130,7 @@ class MagneticSensorArray(LeafSystem):
         n = sensors.n_sensors
         self._n = n
         self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._command_ports = {}
-        for sb in self._sources:
-            if sb.source.n_inputs > 0:
-                self._command_ports[sb.source.name] = self.DeclareVectorInputPort(
-                    f"{sb.source.name}_command", sb.source.n_inputs)
+        self._command_ports = declare_command_ports(self, self._sources)
         init = _Sample(0, np.full(3 * n, np.nan), np.zeros(n), np.zeros(3 * n), np.zeros(3 * n))
         self._state = self.DeclareAbstractState(AbstractValue.Make(init))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, offset, self._update)
@@ -189,10 +186,7 @@ class MagneticSensorArray(LeafSystem):
         b_act = np.zeros_like(S)
         for sb in self._sources:
             u = commands.get(sb.source.name)
-            R_WS = p_WS = None
-            if sb.body_index is not None:
-                X_WS = poses[int(sb.body_index)] @ sb.X_BS
-                R_WS, p_WS = X_WS.rotation().matrix(), X_WS.translation()
+            R_WS, p_WS = sb.world_pose(poses)
             try:
                 b, _ = sb.source.evaluate(S, u, R_WS, p_WS)
             except ValueError:  # a sensor at a point source: that sensor reads NaN

@@ -103,13 +103,46 @@ def make_current_source(a, path: str) -> CoilSetSource:
         coils = []
         for j, k in enumerate(a.coils):
             try:
+                gain, isat = _core_law(k)
                 coils.append(Electromagnet(
                     center=np.asarray(k.center, float), axis=np.asarray(k.axis, float), radius=k.radius,
-                    turns=k.turns, length=k.length, core=k.core,
-                    core_gain=k.core_gain if k.core == "ferrous" else 1.0,
-                    saturation_current=k.saturation_current or None, model=k.model))
+                    turns=k.turns, length=k.length, core=k.core, core_gain=gain,
+                    saturation_current=isat, model=k.model))
             except ValueError as exc:
                 raise ValueError(f"{path}.coils[{j}]: {exc}") from None
         names = [k.name if k.name != "coil" else f"coil{j}" for j, k in enumerate(a.coils)]
+        _check_clearance(path, a.coils, names)
         return CoilSetSource(a.name, coils, [k.current_limit for k in a.coils], names)
     raise TypeError(f"{path}: {type(a).__name__} is not a current-driven actuator")
+
+
+def _core_law(k: "sc.CoilConfig"):
+    """(core_gain, saturation_current or None) of a coil config: given, or derived from the core's
+    dimensions (``models.coil_core.cored_coil_parameters``)."""
+    if k.core_radius > 0:
+        if k.core != "ferrous":
+            raise ValueError(f"core_radius {k.core_radius!r} m needs core: ferrous, got core: {k.core!r}")
+        if k.core_gain != 1.0 or k.saturation_current != 0.0:
+            raise ValueError("give either the core's dimensions (core_radius, core_length) or core_gain / "
+                             "saturation_current, not both: the dimensions determine the gain and saturation")
+        from .models.coil_core import cored_coil_parameters
+
+        return cored_coil_parameters(k.radius, k.turns, k.length, k.core_radius, k.core_length or k.length,
+                                     k.core_polarization, k.core_permeability)
+    return (k.core_gain if k.core == "ferrous" else 1.0), (k.saturation_current or None)
+
+
+def _check_clearance(path: str, coils, names) -> None:
+    """Coils whose bodies (winding cylinders, cores included) intersect are an error."""
+    from .models.coil_geometry import CoilBody, overlapping_pairs
+
+    bodies = []
+    for k in coils:
+        outer = k.outer_radius or ((2.0 * k.radius - k.core_radius) if k.core_radius > 0 else k.radius)
+        if outer < k.radius:
+            raise ValueError(f"{path}: coil {k.name!r}: outer_radius {outer:g} m is below its mean radius {k.radius:g} m")
+        bodies.append(CoilBody(np.asarray(k.center, float), np.asarray(k.axis, float), outer,
+                               max(k.length, k.core_length)))
+    for i, j, depth in overlapping_pairs(bodies):
+        raise ValueError(f"{path}.coils: coils {names[i]!r} and {names[j]!r} intersect (by about {1e3 * depth:.0f} mm): "
+                         "move them apart or make them smaller (radius, outer_radius, length, core_length)")

@@ -172,8 +172,15 @@ class CoilConfig:
     turns: int = _f(100, "", "number of turns", min=1)
     length: float = _f(0.0, "m", "axial winding length (0: a single flat loop)", min=0.0)
     core: str = _f("air", "", "core type", choices=["air", "ferrous"])
-    core_gain: float = _f(1.0, "", "field multiplication of the core (1 for air)", min=1.0)
+    core_gain: float = _f(1.0, "", "field multiplication of the core (1 for air); or give core_radius", min=1.0)
     saturation_current: float = _f(0.0, "A", "current scale of core saturation (0: linear)", min=0.0)
+    core_radius: float = _f(0.0, "m", "soft-iron core radius: derives core_gain and saturation_current "
+                            "(models/coil_core.py; 0: use core_gain)", min=0.0)
+    core_length: float = _f(0.0, "m", "core length (0: the winding length)", min=0.0)
+    core_polarization: float = _f(2.0, "T", "core saturation polarisation mu0 M_s (soft iron ~2.0)", gt=0.0)
+    core_permeability: float = _f(1000.0, "", "core relative permeability", gt=1.0)
+    outer_radius: float = _f(0.0, "m", "winding outer radius, for the clearance check (0: 2 radius - core_radius "
+                             "with a core, else radius)", min=0.0)
     current_limit: float = _f(35.0, "A", "largest allowed |current|", gt=0.0)
     model: str = _f("loop", "", "field model", choices=["loop", "dipole"])
 

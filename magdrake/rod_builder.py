@@ -524,10 +524,11 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
 
 
 def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
-    """Feed-forward table (q, F, tau) of ``rod_control.feedforward: statics``: for insertions q
-    from 0 to the path's end, the tip wrench that holds the free length q beyond the introducer's
-    exit (a clamp along the entry axis) with the tip on the path at arc length q - q_ref, along
-    its tangent (``models.rod_statics.tip_wrench_table``)."""
+    """Feed-forward table (q, F, tau, tip heading) of ``rod_control.feedforward: statics``: for
+    insertions q from 0 to the path's end, the tip wrench that holds the free length q beyond the
+    introducer's exit (a clamp along the entry axis) with the tip on the path at arc length
+    q - q_ref, along its tangent, or, with statics_force_scale, the compromise's tip direction
+    (``models.rod_statics.tip_wrench_table``)."""
     from .models.rod_statics import tip_wrench_table
 
     if path is None:
@@ -544,14 +545,14 @@ def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
     q = np.linspace(0.0, q_end, int(np.ceil(q_end / dq)) + 1)
     s = np.clip(q - q_ref, 0.0, path.total_length)
     weighted = dict(force_scale=rc.statics_force_scale, tol=1e-4) if rc.statics_force_scale > 0 else {}
-    F, tau, ok = tip_wrench_table(p0, t0, path.position_at_arclength(s), path.tangent_at_arclength(s), q,
-                                  float(h.params.bending_rigidity), **weighted)
+    F, tau, ok, heading = tip_wrench_table(p0, t0, path.position_at_arclength(s), path.tangent_at_arclength(s), q,
+                                           float(h.params.bending_rigidity), with_tangents=True, **weighted)
     if not np.all(ok):
         import warnings
 
         warnings.warn(f"rod_control.feedforward 'statics': no exact rod shape for {int(np.sum(~ok))} of {len(q)} "
                       "insertions (the nearest is used)", stacklevel=2)
-    return q, F, tau
+    return q, F, tau, heading
 
 
 def _arm_backend(scenario, rc, plant, arm, aname, p0, m0, d0, steering, force, blocks, refs, events, wiring):

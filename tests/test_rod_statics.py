@@ -218,6 +218,23 @@ def test_weighted_mode_small_budget():
     assert ang > 0.05
     assert sol.angle_error == pytest.approx(ang, abs=1e-6)
     np.testing.assert_allclose(sol.tip_torque, M1, rtol=0, atol=1e-5 * M_UNIT)
+    # The reported tip direction is the independent ODE's.
+    np.testing.assert_allclose(sol.tip_tangent, t1 / np.linalg.norm(t1), atol=1e-6)
+
+
+def test_table_tip_tangents():
+    """with_tangents: the solved rods' tip directions; the path tangent for exact solves, t0 at zero length."""
+    r0, t0, p_tip, t_tip, F = _weighted_case()
+    P, T, L = np.array([r0, p_tip]), np.array([t0, t_tip]), np.array([0.0, ELL])
+    F2, tau2, ok2 = tip_wrench_table(r0, t0, P, T, L, EI)
+    Fx, taux, okx, Tt = tip_wrench_table(r0, t0, P, T, L, EI, with_tangents=True)
+    np.testing.assert_array_equal(F2, Fx)
+    np.testing.assert_allclose(Tt, [t0, t_tip], atol=1e-6)
+    Fw, tauw, okw, Tw = tip_wrench_table(r0, t0, P, T, L, EI, with_tangents=True, force_scale=0.01 * np.linalg.norm(F))
+    r1, t1, _ = _kirchhoff(r0, t0, clamped_rod_tip_wrench(r0, t0, p_tip, t_tip, ELL, EI, force_scale=0.01 * np.linalg.norm(F)).clamp_moment,
+                           Fw[1], (0.0, ELL))
+    np.testing.assert_allclose(Tw[1], t1 / np.linalg.norm(t1), atol=1e-6)
+    assert np.arccos(np.clip(Tw[1] @ t_tip, -1, 1)) > 0.05  # off the path tangent: the compromise
 
 
 def test_weighted_mode_approaches_exact_solution():

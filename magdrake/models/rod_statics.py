@@ -110,6 +110,7 @@ class RodStaticsResult:
     angle_error: float           # angle between t(ell) and t_tip, rad
     iterations: int
     converged: bool
+    tip_tangent: np.ndarray = None  # t(ell) (3,): the solved rod's tip direction
 
 
 def clamped_rod_tip_wrench(p0, t0, p_tip, t_tip, ell: float, EI: float, *, guess=None, tol: float = 1e-7,
@@ -249,13 +250,16 @@ def clamped_rod_tip_wrench(p0, t0, p_tip, t_tip, ell: float, EI: float, *, guess
     aerr = float(math.atan2(np.linalg.norm(np.cross(t[0], t_tip)), float(t[0] @ t_tip)))
     ok = perr < 10 * tol and (stationary if weighted else ell * aerr < 10 * tol)
     return RodStaticsResult(tip_force=F[0].copy(), tip_torque=M[0].copy(), clamp_moment=M0[0].copy(),
-                            position_error=perr, angle_error=aerr, iterations=it, converged=bool(ok))
+                            position_error=perr, angle_error=aerr, iterations=it, converged=bool(ok),
+                            tip_tangent=t[0].copy())
 
 
-def tip_wrench_table(p0, t0, path_points, path_tangents, lengths, EI: float, **kw):
+def tip_wrench_table(p0, t0, path_points, path_tangents, lengths, EI: float, *, with_tangents: bool = False, **kw):
     """:func:`clamped_rod_tip_wrench` for each free length ``lengths[i]`` (m, increasing) with the
     tip at ``path_points[i]`` along ``path_tangents[i]``, each solve warm-started from the last.
-    Returns (F (n, 3) N, tau (n, 3) N m, converged (n,) bool); a zero length gets a zero wrench."""
+    Returns (F (n, 3) N, tau (n, 3) N m, converged (n,) bool); a zero length gets a zero wrench.
+    ``with_tangents``: also the solved rods' tip directions (n, 3) (the path tangent where a
+    weighted compromise does not bend the tip off it; t0 at zero length)."""
     P = np.asarray(path_points, float).reshape(-1, 3)
     T = np.asarray(path_tangents, float).reshape(-1, 3)
     L = np.asarray(lengths, float).reshape(-1)
@@ -267,6 +271,7 @@ def tip_wrench_table(p0, t0, path_points, path_tangents, lengths, EI: float, **k
     F = np.zeros((len(L), 3))
     tau = np.zeros((len(L), 3))
     ok = np.ones(len(L), bool)
+    Tt = np.tile(_unit(np.asarray(t0, float), "t0"), (len(L), 1))
     guess = None
     for i, ell in enumerate(L):
         if ell <= 1e-6:
@@ -275,6 +280,6 @@ def tip_wrench_table(p0, t0, path_points, path_tangents, lengths, EI: float, **k
         if not sol.converged:  # retry from the arc guess (a bad warm start)
             alt = clamped_rod_tip_wrench(p0, t0, P[i], T[i], ell, EI, **kw)
             sol = alt if alt.position_error < sol.position_error else sol
-        F[i], tau[i], ok[i] = sol.tip_force, sol.tip_torque, sol.converged
+        F[i], tau[i], ok[i], Tt[i] = sol.tip_force, sol.tip_torque, sol.converged, sol.tip_tangent
         guess = (sol.clamp_moment, sol.tip_force)
-    return F, tau, ok
+    return (F, tau, ok, Tt) if with_tangents else (F, tau, ok)

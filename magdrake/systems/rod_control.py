@@ -809,11 +809,15 @@ class RodController(LeafSystem):
             raise ValueError("feedforward 'statics' needs statics_table (free lengths, tip forces, tip torques)")
         self.feedforward = feedforward
         self._statics = None
+        self._statics_heading = None
         if statics_table is not None:
-            q, F, tau = (np.asarray(a, float) for a in statics_table)
-            if q.ndim != 1 or F.shape != (len(q), 3) or tau.shape != (len(q), 3) or np.any(np.diff(q) <= 0):
-                raise ValueError("statics_table must be (q (n,) increasing, F (n, 3), tau (n, 3))")
+            q, F, tau, *rest = (np.asarray(a, float) for a in statics_table)
+            heading = rest[0] if rest else None
+            if (q.ndim != 1 or F.shape != (len(q), 3) or tau.shape != (len(q), 3) or np.any(np.diff(q) <= 0)
+                    or len(rest) > 1 or (heading is not None and heading.shape != (len(q), 3))):
+                raise ValueError("statics_table must be (q (n,) increasing, F (n, 3), tau (n, 3)[, tip heading (n, 3)])")
             self._statics = (q, F, tau)
+            self._statics_heading = heading
         self.lookahead = float(lookahead)
         if not (math.isfinite(self.lookahead) and self.lookahead >= 0) or (self.lookahead > 0 and path is None):
             raise ValueError(f"lookahead must be >= 0 (m) and needs a path, got {lookahead!r}")
@@ -911,6 +915,11 @@ class RodController(LeafSystem):
         t = np.array([np.interp(q, qs, tau[:, k]) for k in range(3)])
         return f, t
 
+    def statics_heading(self, q):
+        """Unit tip direction of the feed-forward table's rod shape at insertion q (interpolated)."""
+        qs, H = self._statics[0], self._statics_heading
+        return _unit(np.array([np.interp(q, qs, H[:, k]) for k in range(3)]), "statics heading")
+
     def closest_path_point(self, p):
         """(point, unit tangent, arc length) of the path sample closest to p."""
         k = int(np.argmin(np.einsum("ij,ij->i", self._p_grid - p, self._p_grid - p)))
@@ -928,6 +937,10 @@ class RodController(LeafSystem):
             first = self.bmag * d
         else:
             aim = d
+            if self.feedforward == "statics" and self._statics_heading is not None:
+                # Steer to the tip direction of the feed-forward's rod shape (the path tangent for
+                # the exact wrench; off it where a weak array's compromise trades heading for force).
+                aim = self.statics_heading(float(x[6]))
             if self.lookahead > 0:
                 # Path guidance: aim at the path, a look-ahead distance ahead (d + e_lat / l_a).
                 c, tan, _ = self.closest_path_point(x[0:3])

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from magdrake.actuators import make_current_source
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import load_scenario, parse_scenario_text
 from magdrake.systems import rod_control as rcs
@@ -187,6 +188,33 @@ def test_lookahead_aims_the_heading_back_at_the_path():
     np.testing.assert_allclose(y[:3], orientation_error(np.array([0, 1.0, 0]), aim), atol=1e-9)  # kp = 1
 
 
+def test_statics_table_heading_is_what_the_heading_pid_steers_to():
+    """With a tip-heading column in the statics table, the orientation PID aims at the table's
+    rod-shape direction (the weak-array compromise), while the logged desired heading stays the
+    path tangent."""
+    from magdrake.models.pid import orientation_error
+
+    path = _arch_path()
+    q = np.array([0.0, 0.1])
+    h = np.array([[0, 1.0, 0], [1.0, 1.0, 0] / np.sqrt(2)])
+    table = (q, np.zeros((2, 3)), np.zeros((2, 3)), h)
+    c = _controller(path, gains=(1.0, 0.0, 0.0), force="none", torque_as_field=False, feedforward="statics",
+                    statics_table=table)
+    state = c.CreateDefaultContext().get_abstract_state(0).get_value()
+    x = np.zeros(rcs.TIP_STATE_SIZE)
+    x[0:3] = [0.0, 0.02, 0.0]
+    x[3:6] = [0, 1, 0]
+    x[6] = 0.05  # insertion: halfway between the two rows
+    x[10:13] = [0, 0.04, 0]
+    d, y = c.targets_for(state, np.array([0.0, 0, 1, 0]), x)
+    np.testing.assert_allclose(d, [0, 1, 0])
+    aim = (h[0] + h[1]) / 2
+    aim /= np.linalg.norm(aim)
+    np.testing.assert_allclose(y[:3], orientation_error(np.array([0, 1.0, 0]), aim), atol=1e-12)
+    with pytest.raises(ValueError, match="tip heading"):
+        _controller(path, feedforward="statics", statics_table=(q, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((3, 3))))
+
+
 # ------------------------------------------------------------------------------------------------
 # Estimator on the rod's tip magnet
 # ------------------------------------------------------------------------------------------------
@@ -299,6 +327,14 @@ def test_case2_scenarios_load_with_plausible_coils(name):
     assert len(coils) == {"three": 3, "six": 6, "eight": 8}[name.split("_")[2]]
     for c in coils:
         assert c.core == "ferrous" and c.current_limit <= 35.0 and c.turns >= 100
+        # The core is given by its dimensions, so its gain and saturation are physical
+        # (models/coil_core.py), and the winding (core surface to 2 R - a) carries at most
+        # 10 A/mm^2 at the limit (water-cooled).
+        assert 0 < c.core_radius < c.radius and c.core_length in (0.0, c.length) and c.length > 0
+        section = (2 * c.radius - 2 * c.core_radius) * c.length
+        assert c.turns * c.current_limit / section <= 10e6
+    src = make_current_source(s.actuators[0], "actuators[0]")  # the coil bodies do not intersect
+    assert len(src.coils) == len(coils)
     r = s.robots[0]
     assert (r.length, r.outer_diameter, r.inner_diameter, r.youngs_modulus, r.tip_magnet_moment) == \
         (1.0, 1.6e-3, 0.9e-3, 160e6, 0.04)
@@ -329,24 +365,47 @@ def test_eight_coil_scenario_runs_a_short_stretch(tmp_path):
     assert r["max_insertion_m"] == pytest.approx(0.035 * 0.1, abs=1e-3)
 
 
+def test_eight_coil_layout_cannot_give_the_arch_its_field():
+    """At the reference's eight-coil centres, the strongest cored coils that fit cannot produce the
+    33 mT (EI / (R m), R = 35 mm) a tip magnet of 0.04 A m^2 needs to bend this tube to the arch:
+    |B| <= sum_j |B_j(I_max)| (triangle inequality) is below it all along the arch, whatever the
+    currents (here over the whole centerline, descending aorta to root).  The six-coil ring's
+    bound is several times that."""
+    from magdrake.rod_builder import centerline_to_target, geometry_anatomy
+
+    r = load_scenario(SCENARIOS / "case2_aortic_six_coils.yaml").robots[0]
+    assert r.youngs_modulus == 160e6
+    EI = 160e6 * math.pi / 64 * (r.outer_diameter**4 - r.inner_diameter**4)
+    needed = EI / 0.035 / r.tip_magnet_moment
+    assert needed == pytest.approx(0.033, rel=0.01)
+    anatomy, X_WA = geometry_anatomy(load_scenario(SCENARIOS / "case2_aortic_six_coils.yaml"))
+    arch = centerline_to_target(anatomy, "aortic_root", X_WA)[::4]
+    bound = {}
+    for name in ("case2_aortic_eight_coils", "case2_aortic_six_coils"):
+        src = make_current_source(load_scenario(SCENARIOS / f"{name}.yaml").actuators[0], "actuators[0]")
+        bound[name] = max(sum(np.linalg.norm(c.field(p[None], lim)[0]) for c, lim in zip(src.coils, src.limits))
+                          for p in arch)
+    assert bound["case2_aortic_eight_coils"] < 0.85 * needed
+    assert bound["case2_aortic_six_coils"] > 4 * needed
+
+
 @pytest.mark.slow
-def test_case2_outcome_three_versus_eight_coils(tmp_path):
-    """Three coils (orientation only) deviate more and lean on the wall longer than eight coils
+def test_case2_outcome_three_versus_six_coils(tmp_path):
+    """Three coils (orientation only) deviate more and lean on the wall longer than six coils
     (orientation + lateral control); tracking stays sub-millimetre in both (13 nT)."""
     out = {}
-    for name in ("case2_aortic_three_coils", "case2_aortic_eight_coils"):
+    for name in ("case2_aortic_three_coils", "case2_aortic_six_coils"):
         m = run_scenario(load_scenario(SCENARIOS / f"{name}.yaml"), tmp_path / name)
         assert m["status"] == "ok", m["message"]
         out[name] = m
-    three, eight = (out[n]["robots"]["catheter"] for n in ("case2_aortic_three_coils", "case2_aortic_eight_coils"))
+    three, six = (out[n]["robots"]["catheter"] for n in ("case2_aortic_three_coils", "case2_aortic_six_coils"))
     assert any(e["kind"] == "actuation_rank" for e in out["case2_aortic_three_coils"]["events"])
-    assert not any(e["kind"] == "actuation_rank" for e in out["case2_aortic_eight_coils"]["events"])
-    assert three["path_completed"] and eight["path_completed"]
-    assert eight["lateral_error_rms_m"] < 0.6 * three["lateral_error_rms_m"]
-    assert eight["lateral_error_max_m"] < three["lateral_error_max_m"]
-    assert eight["contact_time_s"] < 0.5 * three["contact_time_s"]
-    assert eight["max_contact_force_N"] < 0.2 * three["max_contact_force_N"]
-    for r in (three, eight):
+    assert not any(e["kind"] == "actuation_rank" for e in out["case2_aortic_six_coils"]["events"])
+    assert three["path_completed"] and six["path_completed"]
+    assert six["lateral_error_rms_m"] < 0.6 * three["lateral_error_rms_m"]
+    assert six["lateral_error_max_m"] < three["lateral_error_max_m"]
+    assert three["contact_time_s"] > 0.5 and six["contact_time_s"] == 0.0
+    for r in (three, six):
         assert r["tracking"]["closed_loop"] and r["tracking"]["position_rms_m"] < 1e-3
         assert r["tracking"]["orientation_rms_deg"] < 1.0
 

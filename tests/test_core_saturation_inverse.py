@@ -70,7 +70,7 @@ def test_linear_coil_inverts_exactly(kw):
 
 
 # ---------------------------------------------------------------------------------------------
-# CoilSetSource from the case II scenario (six cored coils, I_sat 60 A, gain 20, limit 35 A)
+# CoilSetSource from the case II scenario (six cored coils given by their dimensions, limit 35 A)
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,7 @@ def saturating_source(scenario_array):
 
 @pytest.fixture(scope="module")
 def air_source(scenario_array):
-    coils = [dataclasses.replace(k, core="air", core_gain=1.0, saturation_current=None) for k in scenario_array.coils]
+    coils = [dataclasses.replace(k, core="air", core_gain=1.0, saturation_current=0.0, core_radius=0.0) for k in scenario_array.coils]
     return make_current_source(dataclasses.replace(scenario_array, coils=coils), "actuators[0]")
 
 
@@ -104,12 +104,10 @@ def test_equivalent_limits(saturating_source, air_source, scenario_array):
     lim = np.array([k.current_limit for k in scenario_array.coils])
     eq = saturating_source.equivalent_limits()
     # c_j(I_max) = I_eff(I_max) / g = (I + (g - 1) I_sat tanh(I / I_sat)) / g, written out here
-    expect = np.array([_tanh_law(k.current_limit, k.core_gain, k.saturation_current) / k.core_gain
-                       for k in scenario_array.coils])
+    expect = np.array([_tanh_law(k.current_limit, c.core_gain, c.saturation_current) / c.core_gain
+                       for k, c in zip(scenario_array.coils, saturating_source.coils)])
     np.testing.assert_allclose(eq, expect, rtol=1e-12)
     assert np.all(eq < lim)
-    # the scenario comment: ~10 % below linear at 35 A
-    assert np.all((eq / lim > 0.85) & (eq / lim < 0.95))
     np.testing.assert_array_equal(air_source.equivalent_limits(), np.asarray(air_source.limits, float))
 
 

@@ -1,7 +1,7 @@
 # Paper use case II (endovascular intervention, section V.B, Fig. 9, Tables IV/V): a magnetic
 # catheter (1000 mm, OD 1.6 mm, ID 0.9 mm, E 160 MPa, tip magnet 0.04 A m^2) advanced at 35 mm/s over
 # the aortic arch to the aortic root along the extracted centerline (rod_control.path_target),
-# 200 Hz control (5 ms plant step), six stationary coils uniformly on a 170 mm ring about the vessel axis at z = 1.15 m, tilted
+# 200 Hz control (5 ms plant step), six stationary coils uniformly on a 300 mm ring, 300 mm above the vessel (z = 1.27 m), tilted
 # 45 deg (axes 45 deg below the horizontal, towards the ring axis; the paper's improved design):
 # orientation PID + lateral position control (force PID towards the centerline), both on top of a
 # quasi-static feed-forward: the tip force and torque that hold the free length on the centerline.
@@ -24,13 +24,16 @@
 # Kirchhoff rod for every insertion: rod_control.feedforward 'statics').
 # 100 segments of 10 mm; damping_ratio refers to the full 1 m tube's first mode (0.62 rad/s):
 # 0.05 gives a Kelvin-Voigt time of 0.16 s (the default 0.5 gives 1.6 s and a tube that creeps).
-# Coils (cored electromagnets, all alike): mean winding radius 50 mm at the reference layout's
-# centres/axes (reference_implementation_notes.md); 1000 turns over an 80 mm winding length
-# (35 kA-turns at the limit, ~11 A/mm^2 in a 40 x 80 mm winding section: water-cooled); a soft-iron
-# core of moment gain 20 (an elongated core's effective permeability: an order of magnitude over the
-# bare winding), saturating above ~60 A (tanh law; 10 % below linear at 35 A); current limit 35 A
-# (issue). 100 air turns as in the reference scene give ~0.3 mT per coil at the vessel at 35 A, far
-# too weak for this tube; these give up to ~40 mT perpendicular to the tip with zero net force.
+# Coils (cored electromagnets, all alike; clinical scale): a soft-iron core of 60 mm radius and
+# 400 mm length (36 kg of iron; saturation polarisation 2.0 T, mu_r 1000) inside 2250 turns over the
+# same length, winding 60-80 mm (mean radius 70 mm): 9.8 A/mm^2 over the winding section at the
+# 35 A limit (water-cooled). The core's gain and saturation follow from those dimensions
+# (models/coil_core.py: demagnetising factor of the core's spheroid, M_s V): gain 8.2, I_sat 29 A
+# (tanh law); 7.2e3 A m^2 at 35 A, where the core's share can never exceed its M_s V = 7.2e3 A m^2. These are the largest coils of
+# that kind the ring holds without the bodies intersecting (checked at load); their front faces
+# are 224 mm from the vessel centre, 100 mm above its plane. At the vessel they give 58-63 mT
+# normal to the tip with zero force (1.32 mN m needs 33 mT) and 10-13 mN of lateral force in the
+# ascending aorta, where the exact statics wrench needs up to 27 mN (benchmarks/coil_authority.py).
 # Currents beyond the limit are clipped by the bounded allocation and reported (events "saturation").
 # Control: the desired torque (orientation PID, eq. 31, + the statics feed-forward) is
 # allocated as the least field giving it plus 5 mT along the tip magnet (parallel_field: stable side);
@@ -73,12 +76,12 @@ actuators:
 - !ElectromagnetArray
   name: coils
   coils:
-  - {name: c1, center: [0.1472, 0.3850, 1.1500], axis: [-0.6124, -0.3536, -0.7071], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c2, center: [0.0000, 0.4700, 1.1500], axis: [-0.0000, -0.7071, -0.7071], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c3, center: [-0.1472, 0.3850, 1.1500], axis: [0.6124, -0.3536, -0.7071], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c4, center: [-0.1472, 0.2150, 1.1500], axis: [0.6124, 0.3536, -0.7071], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c5, center: [-0.0000, 0.1300, 1.1500], axis: [0.0000, 0.7071, -0.7071], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c6, center: [0.1472, 0.2150, 1.1500], axis: [-0.6124, 0.3536, -0.7071], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
+  - {name: c1, center: [0.2598, 0.4500, 1.2700], axis: [-0.6124, -0.3536, -0.7071], radius: 0.07, turns: 2250, length: 0.4, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c2, center: [0.0000, 0.6000, 1.2700], axis: [-0.0000, -0.7071, -0.7071], radius: 0.07, turns: 2250, length: 0.4, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c3, center: [-0.2598, 0.4500, 1.2700], axis: [0.6124, -0.3536, -0.7071], radius: 0.07, turns: 2250, length: 0.4, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c4, center: [-0.2598, 0.1500, 1.2700], axis: [0.6124, 0.3536, -0.7071], radius: 0.07, turns: 2250, length: 0.4, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c5, center: [-0.0000, 0.0000, 1.2700], axis: [0.0000, 0.7071, -0.7071], radius: 0.07, turns: 2250, length: 0.4, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c6, center: [0.2598, 0.1500, 1.2700], axis: [-0.6124, 0.3536, -0.7071], radius: 0.07, turns: 2250, length: 0.4, core: ferrous, core_radius: 0.06, current_limit: 35.0}
 sensors:
 - name: table_sensors
   layout: grid
@@ -104,6 +107,7 @@ rod_control:
   insertion_speed: 0.035
   introducer_length: 0.11  # ends at the arch start: the tip at zero insertion (the sheath's clamp)
   feedforward: statics  # the tip wrench holding the free length on the centerline (models/rod_statics.py)
+  statics_force_scale: 6.0e-3  # the array's lateral force is short of the exact wrench's past the arch: trade tip heading for force
   lookahead: 0.0
   coil_torque: field
   field_magnitude: 0.035
@@ -116,5 +120,5 @@ rod_control:
   lateral_ki: 1.0
   lateral_kd: 0.0
   axial_kp: 0.5  # pull along the path on the tip's lag behind its commanded arc length
-  max_force: 3.0e-2
+  max_force: 2.0e-2
   force_scale: 1.0e-2

@@ -20,13 +20,13 @@
 # bends (see case2_aortic_six_coils.yaml).
 # 100 segments of 10 mm; damping_ratio refers to the full 1 m tube's first mode (0.62 rad/s):
 # 0.05 gives a Kelvin-Voigt time of 0.16 s (the default 0.5 gives 1.6 s and a tube that creeps).
-# Coils (cored electromagnets, all alike): mean winding radius 50 mm at the reference layout's
-# centres/axes (reference_implementation_notes.md); 1000 turns over an 80 mm winding length
-# (35 kA-turns at the limit, ~11 A/mm^2 in a 40 x 80 mm winding section: water-cooled); a soft-iron
-# core of moment gain 20 (an elongated core's effective permeability: an order of magnitude over the
-# bare winding), saturating above ~60 A (tanh law; 10 % below linear at 35 A); current limit 35 A
-# (issue). 100 air turns as in the reference scene give ~0.3 mT per coil at the vessel at 35 A, far
-# too weak for this tube; these give up to ~40 mT perpendicular to the tip with zero net force.
+# Coils (cored electromagnets, all alike) at the reference layout's centres/axes
+# (reference_implementation_notes.md): the largest coils of this kind that fit there without the
+# bodies intersecting (checked at load): a soft-iron core of 60 mm radius and 150 mm length
+# (saturation polarisation 2.0 T, mu_r 1000) inside 1700 turns over the same length, winding
+# 60-100 mm (mean radius 80 mm): 9.9 A/mm^2 over the winding section at the 35 A limit
+# (water-cooled). Gain and saturation follow from the dimensions (models/coil_core.py): gain 2.4,
+# I_sat 57 A; 2.7e3 A m^2 at 35 A. 100 air turns as in the reference scene give ~0.3 mT per coil.
 # Currents beyond the limit are clipped by the bounded allocation and reported (events "saturation").
 # Control: the desired torque (orientation PID, eq. 31, + the feed-forward EI kappa of the path) is
 # allocated as the least field giving it plus 5 mT along the tip magnet (parallel_field: stable side).
@@ -64,9 +64,9 @@ actuators:
 - !ElectromagnetArray
   name: coils
   coils:
-  - {name: c1, center: [0.0000, 0.1600, 1.2034], axis: [0.0000, 0.8666, -0.4991], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c2, center: [0.1312, 0.4012, 1.2034], axis: [-0.6247, -0.6247, -0.4685], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
-  - {name: c3, center: [-0.1312, 0.4012, 1.2034], axis: [0.6247, -0.6247, -0.4685], radius: 0.05, turns: 1000, length: 0.08, core: ferrous, core_gain: 20.0, saturation_current: 60.0, current_limit: 35.0}
+  - {name: c1, center: [0.0000, 0.1600, 1.2034], axis: [0.0000, 0.8666, -0.4991], radius: 0.08, turns: 1700, length: 0.15, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c2, center: [0.1312, 0.4012, 1.2034], axis: [-0.6247, -0.6247, -0.4685], radius: 0.08, turns: 1700, length: 0.15, core: ferrous, core_radius: 0.06, current_limit: 35.0}
+  - {name: c3, center: [-0.1312, 0.4012, 1.2034], axis: [0.6247, -0.6247, -0.4685], radius: 0.08, turns: 1700, length: 0.15, core: ferrous, core_radius: 0.06, current_limit: 35.0}
 sensors:
 - name: table_sensors
   layout: grid

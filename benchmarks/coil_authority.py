@@ -9,9 +9,11 @@ limits, as the controller allocates them) and the allocation residual kept withi
 * the largest field normal to the tip, in the arch plane, with 5 mT along the magnet and zero
   force (what bends the tube: 1.32 mN m = 33 mT for the 35 mm arch);
 * the largest lateral force in the direction of the statics feed-forward's force, with the
-  feed-forward's torque field (what holds the tube in the straight ascending aorta: up to 27 mN).
+  feed-forward's torque field (what holds the tube in the straight ascending aorta: up to 27 mN);
+* an upper bound on |B| whatever the currents: sum_j |B_j(I_max)| (triangle inequality).
 
-Found by bisection on the magnitude (the feasible set is not always an interval: a lower bound).
+The largest magnitudes are found on a grid (1 mT, 0.5 mN steps) as the largest feasible one.
+Each coil's moment at its limit and its core's saturation bound M_s V are printed first.
 """
 from __future__ import annotations
 
@@ -23,17 +25,19 @@ import numpy as np
 
 from magdrake.builder import build_simulation
 from magdrake.models.allocation import ElectromagnetAllocator
+from magdrake.models.coil_core import core_saturation_moment
 from magdrake.scenario_io import load_scenario
 
 DEFAULT = ["case2_aortic_three_coils", "case2_aortic_six_coils", "case2_aortic_eight_coils"]
 
 
-def largest(feasible, hi: float, n: int = 30) -> float:
-    lo = 0.0
-    for _ in range(n):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
-    return lo
+def largest(feasible, hi: float, step: float) -> float:
+    """Largest grid value in (0, hi] that is feasible (0 if none)."""
+    best = 0.0
+    for x in np.arange(step, hi + 0.5 * step, step):
+        if feasible(x):
+            best = float(x)
+    return best
 
 
 def main(argv=None) -> int:
@@ -53,7 +57,14 @@ def main(argv=None) -> int:
             alloc = ElectromagnetAllocator(limits, mode="field_force", field_ref=0.035, force_ref=0.01)
             m = float(s.robots[0].tip_magnet_moment)
             print(f"{name}: {src.n_inputs} coils")
-            print(f"  {'q mm':>5s} {'B_perp max mT':>14s} {'needs mT':>9s} {'F_lat max mN':>13s} {'exact needs mN':>15s}")
+            for c, k, lim in zip(src.coils, s.actuators[0].coils, src.limits):
+                m_lim = float(c.effective_current(lim)) * c.turns * np.pi * c.radius**2
+                core = (f", core M_s V {core_saturation_moment(k.core_radius, k.core_length or k.length, k.core_polarization):.0f}"
+                        if k.core_radius > 0 else "")
+                print(f"  {k.name}: gain {c.core_gain:.2f}, I_sat {c.saturation_current or float('inf'):.1f} A, "
+                      f"moment at {lim:g} A {m_lim:.0f} A m^2{core}")
+            print(f"  {'q mm':>5s} {'B_perp max mT':>14s} {'needs mT':>9s} {'F_lat max mN':>13s} {'exact needs mN':>15s}"
+                  f" {'|B| bound mT':>13s}")
             for q in np.arange(0.01, 0.151, 0.02):
                 sc = q - w.path_q_ref
                 p = path.position_at_arclength(np.array([sc]))[0]
@@ -68,10 +79,11 @@ def main(argv=None) -> int:
                 def ok(target):
                     return alloc.solve(A, m * t, target).relative_residual <= 0.1
 
-                b_max = largest(lambda b: ok(np.concatenate([0.005 * t + b * n, np.zeros(3)])), 0.3)
-                f_max = largest(lambda f: ok(np.concatenate([0.005 * t + b_ff, f * f_dir])), 0.1)
+                b_max = largest(lambda b: ok(np.concatenate([0.005 * t + b * n, np.zeros(3)])), 0.2, 1e-3)
+                f_max = largest(lambda f: ok(np.concatenate([0.005 * t + b_ff, f * f_dir])), 0.04, 5e-4)
+                bound = sum(np.linalg.norm(c.field(p[None], lim)[0]) for c, lim in zip(src.coils, src.limits))
                 print(f"  {1e3 * q:5.0f} {1e3 * b_max:14.1f} {1e3 * np.linalg.norm(tau_ff) / m:9.1f} "
-                      f"{1e3 * f_max:13.1f} {1e3 * np.linalg.norm(f_ff):15.1f}", flush=True)
+                      f"{1e3 * f_max:13.1f} {1e3 * np.linalg.norm(f_ff):15.1f} {1e3 * bound:13.1f}", flush=True)
     return 0
 
 

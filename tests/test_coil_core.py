@@ -125,3 +125,20 @@ def test_array_with_intersecting_coils_is_rejected():
     arr.coils[1].core_gain = 20.0
     with pytest.raises(ValueError, match=r"coils\[1\]: give either the core's dimensions"):
         make_current_source(arr, "actuators[0]")
+
+
+def test_every_bundled_cored_coil_is_given_by_its_core():
+    """No bundled scenario sets a bare core_gain: each ferrous core has dimensions, so its gain and
+    saturation are bounded by its iron (M_s V)."""
+    from magdrake import scenario as sc
+    from magdrake.scenario_io import bundled_scenarios, load_scenario
+
+    seen = 0
+    for name in bundled_scenarios():
+        for a in load_scenario(name).actuators:
+            if isinstance(a, sc.ElectromagnetArray):
+                for k in a.coils:
+                    if k.core == "ferrous":
+                        seen += 1
+                        assert k.core_radius > 0 and k.core_gain == 1.0 and k.saturation_current == 0.0, (name, k.name)
+    assert seen >= 3 + 6 + 8 + 8

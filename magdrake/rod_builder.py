@@ -468,6 +468,8 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
                 force = "none"
                 alloc = ElectromagnetAllocator(limits, mode=blocks(force), axial_weight=rc.axial_weight, **refs)
         backend = rcs.CurrentBackend(src, alloc, aname)
+        if wiring.path is not None and hasattr(src, "coils"):
+            _field_authority_check(src, aname, wiring.path, float(h.params.bending_rigidity), moment, events)
     else:
         backend, force = _arm_backend(scenario, rc, plant, arms[aname], aname, p0, m0, d0, steering, force, blocks,
                                       refs, events, wiring)
@@ -521,6 +523,39 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
         if sp.name == n:
             sp.insertion_mode = mode
     return specs
+
+
+def field_authority_shortfall(src, path, bending_rigidity: float, moment: float, ds: float = 2e-3):
+    """Where the path asks for more field than the coils can give: (s m, needed T, bound T) at the
+    worst point, or None.  Needed: E I kappa(s) / |m|, the field normal to the tip magnet whose
+    torque bends the tube to the path's curvature; bound: sum_j |B_j(p(s), I_max,j)|, the most
+    field any currents within the limits can give (triangle inequality).  A necessary condition."""
+    n = max(int(np.ceil(path.total_length / ds)), 2)
+    s = np.linspace(ds, path.total_length - ds, n) if path.total_length > 2 * ds else np.array([0.5 * path.total_length])
+    h = min(ds, 0.5 * float(s[0]))
+    if h <= 0 or moment <= 0:
+        return None
+    kappa = np.linalg.norm(path.tangent_at_arclength(s + h) - path.tangent_at_arclength(s - h), axis=1) / (2 * h)
+    need = bending_rigidity * kappa / moment
+    pts = path.position_at_arclength(s)
+    bound = np.zeros(len(s))
+    for coil, lim in zip(src.coils, np.asarray(src.limits, float)):
+        bound += np.linalg.norm(coil.field(pts, float(lim)), axis=1)
+    short = need - bound
+    k = int(np.argmax(short))
+    return (float(s[k]), float(need[k]), float(bound[k])) if short[k] > 0 else None
+
+
+def _field_authority_check(src, aname, path, bending_rigidity, moment, events):
+    """An ``authority`` event at t = 0 if the coils cannot give the field the path's curvature needs."""
+    worst = field_authority_shortfall(src, path, bending_rigidity, moment)
+    if worst is not None:
+        s, need, bound = worst
+        events.add(0.0, "authority",
+                   f"{aname}: at arc length {s:.3f} m of the path its curvature needs {1e3 * need:.1f} mT normal to "
+                   f"the tip magnet (E I kappa / |m|), and the coils can give at most {1e3 * bound:.1f} mT there "
+                   "whatever the currents (the sum of their field magnitudes at the limits): the tube cannot be "
+                   "bent to the path", once_key=f"authority:{aname}")
 
 
 def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):

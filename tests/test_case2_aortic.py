@@ -363,6 +363,34 @@ def test_eight_coil_scenario_runs_a_short_stretch(tmp_path):
     assert "force" in r["allocation_mode"]
     assert r["tracking"]["closed_loop"] and r["tracking"]["position_rms_m"] < 1e-3
     assert r["max_insertion_m"] == pytest.approx(0.035 * 0.1, abs=1e-3)
+    # The build reports that these coils cannot give the arch its field (test below for the bound).
+    auth = [e for e in m["events"] if e["kind"] == "authority"]
+    assert len(auth) == 1 and "needs 33." in auth[0]["detail"] and "at most 2" in auth[0]["detail"]
+
+
+def test_field_authority_shortfall_on_an_arc():
+    """E I kappa / |m| on the semicircle of radius R against the sum of the coils' field magnitudes
+    (one dipole coil, magpylib as the reference field)."""
+    import magpylib as magpy
+
+    from magdrake.models.electromagnet import Electromagnet
+    from magdrake.rod_builder import field_authority_shortfall
+
+    R, EI, m = 0.035, 4.63e-5, 0.04
+    path = _arch_path(R, 0.05)
+
+    class Src:
+        def __init__(self, limit):
+            self.coils = [Electromagnet(center=np.array([0.0, 0.0, 0.3]), axis=np.array([0, 0, -1.0]), radius=0.05,
+                                        turns=1000, model="dipole")]
+            self.limits = [limit]
+
+    assert field_authority_shortfall(Src(1e6), path, EI, m) is None
+    s, need, bound = field_authority_shortfall(Src(10.0), path, EI, m)
+    assert need == pytest.approx(EI / R / m, rel=0.02) and 0.05 < s < path.total_length
+    p = path.position_at_arclength(np.array([s]))[0]
+    dip = magpy.misc.Dipole(moment=(0, 0, -10.0 * 1000 * math.pi * 0.05**2), position=(0, 0, 0.3))
+    assert bound == pytest.approx(np.linalg.norm(dip.getB(p)), rel=1e-9)
 
 
 def test_eight_coil_layout_cannot_give_the_arch_its_field():
@@ -491,3 +519,4 @@ def test_case2_six_coils_follow_the_centerline_without_wall_contact(tmp_path):
     assert r["collision_count"] == 0 and r["max_contact_force_N"] == 0.0
     assert r["tracking"]["closed_loop"] and r["tracking"]["position_rms_m"] < 0.22e-3
     assert r["tracking"]["orientation_rms_deg"] < 0.17
+    assert not any(e["kind"] == "authority" for e in m["events"])

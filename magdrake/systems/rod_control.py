@@ -774,7 +774,9 @@ class RodController(LeafSystem):
     EI > 0 adds the path-curvature feed-forward torque EI t x t' (:meth:`curvature_torque`);
     ``lookahead`` l_a > 0 steers the heading PID to unit(d + e_lat / l_a) instead of d (e_lat the
     lateral error to the closest path point: the tip aims back at the path; the logged desired
-    heading stays d, the path tangent).
+    heading stays d, the path tangent). ``feedforward`` "statics" adds the tabled tip wrench of
+    ``statics_table`` (q, F, tau[, tip heading]) at the insertion; with the heading column the
+    heading PID aims at the table's tip direction instead of d (:meth:`statics_heading`).
     Inputs ``command`` (4), ``tip_state`` (13).  Outputs ``desired_heading`` (3), ``targets``
     (3 or 6: the allocation rows), ``diagnostics`` (5: rank (coils) or smallest singular value
     of the weighted task Jacobian (arm), model |b| (T), |f| (N), |tau| (N m) at the magnet, and

@@ -81,7 +81,7 @@ def main(argv=None) -> int:
 
                 b_max = largest(lambda b: ok(np.concatenate([0.005 * t + b * n, np.zeros(3)])), 0.2, 1e-3)
                 f_max = largest(lambda f: ok(np.concatenate([0.005 * t + b_ff, f * f_dir])), 0.04, 5e-4)
-                bound = sum(np.linalg.norm(c.field(p[None], lim)[0]) for c, lim in zip(src.coils, src.limits))
+                bound = float(src.field_magnitude_bound(p)[0])
                 print(f"  {1e3 * q:5.0f} {1e3 * b_max:14.1f} {1e3 * np.linalg.norm(tau_ff) / m:9.1f} "
                       f"{1e3 * f_max:13.1f} {1e3 * np.linalg.norm(f_ff):15.1f} {1e3 * bound:13.1f}", flush=True)
     return 0

@@ -73,6 +73,12 @@ class CoilSetSource(LinearCurrentSource):
         u = np.zeros(self.n_inputs) if u is None else self.current_law(u)
         return super().evaluate(points, u)
 
+    def field_magnitude_bound(self, points) -> np.ndarray:
+        """Largest |B| (T) any currents within the limits can give at each of points (N, 3):
+        sum_j |B_j(p, I_max,j)| (triangle inequality; the cores' saturation included)."""
+        pts = np.asarray(points, float).reshape(-1, 3)
+        return sum(np.linalg.norm(c.field(pts, float(lim)), axis=1) for c, lim in zip(self.coils, self.limits))
+
     def actuation_matrix(self, point) -> np.ndarray:
         """Per-ampere small-signal [b; g] (8, n) at ``point`` (paper eq. 9)."""
         from .models.electromagnet import actuation_matrix

@@ -468,7 +468,7 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
                 force = "none"
                 alloc = ElectromagnetAllocator(limits, mode=blocks(force), axial_weight=rc.axial_weight, **refs)
         backend = rcs.CurrentBackend(src, alloc, aname)
-        if wiring.path is not None and hasattr(src, "coils"):
+        if wiring.path is not None and hasattr(src, "field_magnitude_bound"):
             _field_authority_check(src, aname, wiring.path, float(h.params.bending_rigidity), moment, events)
     else:
         backend, force = _arm_backend(scenario, rc, plant, arms[aname], aname, p0, m0, d0, steering, force, blocks,
@@ -537,10 +537,7 @@ def field_authority_shortfall(src, path, bending_rigidity: float, moment: float,
         return None
     kappa = np.linalg.norm(path.tangent_at_arclength(s + h) - path.tangent_at_arclength(s - h), axis=1) / (2 * h)
     need = bending_rigidity * kappa / moment
-    pts = path.position_at_arclength(s)
-    bound = np.zeros(len(s))
-    for coil, lim in zip(src.coils, np.asarray(src.limits, float)):
-        bound += np.linalg.norm(coil.field(pts, float(lim)), axis=1)
+    bound = src.field_magnitude_bound(path.position_at_arclength(s))
     short = need - bound
     k = int(np.argmax(short))
     return (float(s[k]), float(need[k]), float(bound[k])) if short[k] > 0 else None

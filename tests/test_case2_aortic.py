@@ -379,11 +379,12 @@ def test_field_authority_shortfall_on_an_arc():
     R, EI, m = 0.035, 4.63e-5, 0.04
     path = _arch_path(R, 0.05)
 
-    class Src:
-        def __init__(self, limit):
-            self.coils = [Electromagnet(center=np.array([0.0, 0.0, 0.3]), axis=np.array([0, 0, -1.0]), radius=0.05,
-                                        turns=1000, model="dipole")]
-            self.limits = [limit]
+    from magdrake.actuators import CoilSetSource
+
+    def Src(limit):
+        coil = Electromagnet(center=np.array([0.0, 0.0, 0.3]), axis=np.array([0, 0, -1.0]), radius=0.05, turns=1000,
+                             model="dipole")
+        return CoilSetSource("em", [coil], [limit], ["c0"])
 
     assert field_authority_shortfall(Src(1e6), path, EI, m) is None
     s, need, bound = field_authority_shortfall(Src(10.0), path, EI, m)

@@ -89,6 +89,7 @@ def _progress_printer(quiet: bool):
 
 
 def _cmd_run(args) -> int:
+    from .results_folder import default_run_folder, prepare_results_folder
     from .runner import run_scenario
     from .scenario_io import load_scenario
 
@@ -96,12 +97,14 @@ def _cmd_run(args) -> int:
     run_sets = [f"simulation.realtime_rate={args.realtime}"] if args.realtime is not None else []
     run_sets += ["outputs.replay=true"] if args.replay else []
     s = load_scenario(name, _overrides(args) + run_sets)
-    out = Path(args.out) if args.out else Path("runs") / f"{s.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = prepare_results_folder(Path(args.out) if args.out else default_run_folder(s.name),
+                                 overwrite=args.overwrite)
     meshcat = None
     if args.meshcat or s.outputs.meshcat or s.outputs.replay:
-        from pydrake.geometry import Meshcat
+        from .systems.visualization import open_meshcat
 
-        meshcat = Meshcat()  # a local server; no browser needed (a --replay run can be headless)
+        # A local server (loopback unless --host); no browser needed (a --replay run can be headless).
+        meshcat = open_meshcat(host=args.host)
         if args.meshcat or s.outputs.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
     m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=_progress_printer(args.quiet))
@@ -118,6 +121,12 @@ def _cmd_run(args) -> int:
         if m["message"]:
             print(f"  {m['message']}")
         print(f"results: {out}")
+    if m["status"] == "interrupted":
+        from .runner import SIGNAL_EXIT_CODES
+
+        code = next((c for sig, c in SIGNAL_EXIT_CODES.items() if sig.name == m.get("signal")), 130)
+        print(f"magdrake: {m['message']}; results in {out}", file=sys.stderr)
+        return code
     if not args.no_report:
         try:
             from .analysis.report import write_report
@@ -184,7 +193,12 @@ def make_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a scenario headless and write a results folder")
     r.add_argument("scenario", nargs="?", help=f"bundled scenario name or YAML path (default: {DEFAULT_SCENARIO})")
-    r.add_argument("--out", help="results folder (default: runs/<name>-<timestamp>)")
+    r.add_argument("--out", help="results folder (default: runs/<name>-<timestamp>); must be new or empty")
+    r.add_argument("--overwrite", action="store_true",
+                   help="empty an existing results folder given by --out before the run")
+    r.add_argument("--host", default="127.0.0.1",
+                   help="address the Meshcat server listens on (default 127.0.0.1, loopback only; "
+                        "another address exposes the viewer to the network and prints a warning)")
     r.add_argument("--set", action="append", metavar="PATH=VALUE", help="override a field (repeatable)")
     r.add_argument("--duration", type=float, help="override simulation.duration (s)")
     r.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
@@ -246,6 +260,11 @@ def main(argv=None) -> int:
         return args.func(args)
     except (ScenarioError, BuildError, ValueError, FileNotFoundError) as exc:
         print(f"magdrake: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file or folder that cannot be read or written: name it
+        where = exc.filename if exc.filename is not None else ""
+        where = str(where) if len(str(where)) <= 200 else str(where)[:120] + "..."
+        print(f"magdrake: error: {where + ': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("magdrake: interrupted", file=sys.stderr)

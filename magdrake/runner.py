@@ -4,14 +4,25 @@ Every run writes to ``out_dir``:
   - ``scenario.yaml``: the fully resolved scenario (written before the simulation starts);
   - ``timeseries.csv``: time and named signal columns (SI units in the names), flushed row by
     row as the run goes;
-  - ``metrics.json``: ``status`` ("ok", "diverged" or "failed"), ``message``, ``sim_time_s``,
-    ``wall_time_s``, ``realtime_factor``, per robot the control errors of eqs. 1-3 where a
-    desired pose exists, and ``events`` (time, kind, detail).
+  - ``metrics.json`` (written atomically: a temporary file, then a rename): ``status``,
+    ``message``, ``sim_time_s``, ``wall_time_s``, ``realtime_factor``, per robot the control
+    errors of eqs. 1-3 where a desired pose exists, and ``events`` (time, kind, detail).
+
+``status`` is one of :data:`STATUSES`: "ok"; "diverged" (non-finite state or solver failure);
+"left_workspace" (a robot farther than ``simulation.workspace_radius`` from the origin);
+"estimator_stalled" (a magnetic-tracking estimator made no update for a while, e.g. every sensor
+dead); "interrupted" (SIGINT or SIGTERM: the run stops at the next step, and ``sim_time_s`` is
+the time reached); "failed" (any other error).  The run stops at the first non-"ok" status and
+keeps what it logged.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -20,6 +31,50 @@ import numpy as np
 from . import scenario as sc
 from .analysis.metrics import pose_error_stats
 from .scenario_io import scenario_to_yaml
+
+#: Every value ``metrics.json``'s ``status`` takes.
+STATUSES = ("ok", "diverged", "left_workspace", "estimator_stalled", "interrupted", "failed")
+
+#: Event kinds that end a run, and the status they give it.
+STOPPING_EVENTS = {"tracking_stalled": "estimator_stalled"}
+
+#: Process exit codes of an interrupted run, by signal (128 + the signal number).
+SIGNAL_EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+class RunInterrupted(BaseException):
+    """A signal arrived while the diagram was being built (or a second one during the loop)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+@contextlib.contextmanager
+def _signals_recorded(state: dict):
+    """SIGINT and SIGTERM are recorded in ``state["signal"]`` while the body runs.
+
+    While ``state["defer"]`` is true (the simulation loop, the final writes) the handler only
+    records the signal, and the loop stops at the next step; otherwise (the build) it raises
+    :class:`RunInterrupted` at once, as does a second signal.  Outside the main thread (a Dask
+    worker, a notebook thread) signals cannot be caught and nothing is installed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        first = "signal" not in state
+        state.setdefault("signal", int(signum))
+        if not (state.get("defer") and first):
+            raise RunInterrupted(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in SIGNAL_EXIT_CODES}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _finite_monitor(sim, root_context, state: dict):
@@ -33,6 +88,8 @@ def _finite_monitor(sim, root_context, state: dict):
     ok = EventStatus.Succeeded()
 
     def monitor(context):
+        if "signal" in state:  # SIGINT / SIGTERM: stop at this step (see _signals_recorded)
+            return EventStatus.ReachedTermination(sim.diagram, "interrupted")
         # Every 10th step (a NaN stays NaN, a capsule leaves slowly): the check costs ~30 us a step.
         counter[0] += 1
         if counter[0] % 10:
@@ -45,9 +102,11 @@ def _finite_monitor(sim, root_context, state: dict):
         for name, h in sim.robots.items():
             p = plant.EvalBodyPoseInWorld(pc, h.body).translation()
             if np.linalg.norm(p) > radius:
-                sim.events.add(context.get_time(), "workspace",
-                               f"robot '{name}' left the workspace (|p| = {np.linalg.norm(p):.3g} m "
-                               f"> simulation.workspace_radius = {radius} m)", once_key=f"ws:{name}")
+                state["left_workspace"] = (f"robot '{name}' left the workspace at t = {context.get_time():.6g} s "
+                                           f"(|p| = {np.linalg.norm(p):.3g} m > simulation.workspace_radius = "
+                                           f"{radius} m)")
+                sim.events.add(context.get_time(), "workspace", state["left_workspace"], once_key=f"ws:{name}")
+                return EventStatus.ReachedTermination(sim.diagram, state["left_workspace"])
         return ok
 
     return monitor
@@ -119,103 +178,150 @@ def _clean(obj):
 
 
 def write_json(path: Path, obj) -> None:
-    tmp = Path(path).with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    """Write ``obj`` as JSON atomically: a temporary file beside ``path``, flushed to disk, then
+    renamed over ``path``, so a reader (or a killed run) sees the old file or the new, whole."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
     tmp.replace(path)
 
 
 def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: bool = True,
                  progress=None) -> dict:
-    """Simulate ``scenario``, writing the results folder; returns the metrics dict."""
+    """Simulate ``scenario``, writing the results folder; returns the metrics dict.
+
+    ``out_dir`` is created if needed (see :func:`magdrake.results_folder.prepare_results_folder`
+    for the command line's refusal of a used folder).  In the main thread, SIGINT and SIGTERM
+    end the run cleanly with status "interrupted" and ``metrics["signal"]`` set (see
+    :func:`_signals_recorded`); the caller maps it to an exit code with :data:`SIGNAL_EXIT_CODES`.
+    """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
     from .builder import build_simulation, set_initial_conditions
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario))
     metrics: dict = {"scenario": scenario.name, "status": "failed", "message": "", "sim_time_s": 0.0,
                      "wall_time_s": 0.0, "realtime_factor": None, "robots": {}, "events": []}
     sim = None
     sim_context = None
+    state: dict = {}
     wall0 = time.perf_counter()
-    try:
-        sim = build_simulation(scenario, out_dir, meshcat=meshcat)
-        simulator = Simulator(sim.diagram)
-        ApplySimulatorConfig(SimulatorConfig(target_realtime_rate=scenario.simulation.realtime_rate,
-                                             publish_every_time_step=False), simulator)
-        root = simulator.get_mutable_context()
-        sim_context = root
-        set_initial_conditions(sim, root)
-        state: dict = {}
-        simulator.set_monitor(_finite_monitor(sim, root, state))
-        simulator.Initialize()
-        metrics["build_time_s"] = time.perf_counter() - wall0
-        sim_wall0 = time.perf_counter()
-        duration = scenario.simulation.duration
-        chunk = max(duration / 100.0, scenario.simulation.time_step)
-        env = sim.handles.get("environment")
-        if env is not None and env.sheaths:  # the sheath lock is updated between chunks
-            chunk = min(chunk, env.max_chunk)
-        plant_context = sim.plant.GetMyMutableContextFromRoot(root)
-        t = 0.0
-        status, message = "ok", ""
-        while t < duration - 1e-12:
-            t = min(t + chunk, duration)
-            try:
-                with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected below
-                    simulator.AdvanceTo(t)
-            except Exception as exc:
-                # A solver failure, or a model evaluated on a state that has blown up, is a
-                # divergence; any other exception is a failure of the run.
-                pc = sim.plant.GetMyContextFromRoot(root)
-                blown = not np.all(np.isfinite(sim.plant.GetPositionsAndVelocities(pc)))
-                if blown or isinstance(exc, RuntimeError):
-                    status = "diverged"
-                    message = f"{'non-finite state' if blown else 'solver failure'} at t = {root.get_time():.6g} s: {exc}"
-                else:
-                    status, message = "failed", f"{type(exc).__name__} at t = {root.get_time():.6g} s: {exc}"
-                break
-            if "diverged" in state:
-                status, message = "diverged", state["diverged"]
-                break
-            if env is not None and env.sheaths:
-                env.between_chunks(plant_context)
-            if progress is not None:
-                progress(root.get_time(), duration, time.perf_counter() - wall0)
-        if status == "ok":
-            sim.logger.write_row(sim.logger.GetMyContextFromRoot(root))  # final row at the end time
-        metrics["status"], metrics["message"] = status, message
-        metrics["sim_time_s"] = root.get_time()
-        sim_wall = time.perf_counter() - sim_wall0
-        metrics["simulate_wall_time_s"] = sim_wall
-        metrics["realtime_factor"] = metrics["sim_time_s"] / sim_wall if sim_wall > 0 else None
-    except Exception as exc:
-        metrics["status"] = "failed"
-        metrics["message"] = f"{type(exc).__name__}: {exc}"
-        if sim is None:
-            raise
-    finally:
-        wall = time.perf_counter() - wall0
-        metrics["wall_time_s"] = wall
-        if sim is not None:
-            sim.logger.close()
-            try:
-                metrics["robots"] = compute_metrics(sim, sim.logger.data())
-                mon = sim.handles.get("contact_monitor")
-                if mon is not None and sim_context is not None:
-                    for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.simulation.time_step).items():
-                        metrics["robots"].setdefault(name, {}).update(c)
-            except Exception as exc:  # never lose the run over a metrics problem
-                metrics["events"].append({"time": metrics["sim_time_s"], "kind": "metrics",
-                                          "detail": f"could not compute metrics: {exc}"})
-            viz = sim.handles.get("viz")
-            if viz is not None and viz.recording:  # outputs.replay: the Meshcat recording as replay.html
-                try:
-                    viz.save_replay(out_dir / "replay.html")
-                except Exception as exc:  # never lose the run over the replay
-                    metrics["events"].append({"time": metrics["sim_time_s"], "kind": "replay",
-                                              "detail": f"could not write replay.html: {exc}"})
-            metrics["events"] = [e.as_dict() for e in sim.events.events] + metrics["events"]
-        write_json(out_dir / "metrics.json", metrics)
+    with _signals_recorded(state):
+        try:
+            # Written once the signal handlers are in place: from then on a signal leaves metrics.json.
+            (out_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario))
+            sim = build_simulation(scenario, out_dir, meshcat=meshcat)
+            simulator = Simulator(sim.diagram)
+            ApplySimulatorConfig(SimulatorConfig(target_realtime_rate=scenario.simulation.realtime_rate,
+                                                 publish_every_time_step=False), simulator)
+            root = simulator.get_mutable_context()
+            sim_context = root
+            set_initial_conditions(sim, root)
+            simulator.set_monitor(_finite_monitor(sim, root, state))
+            simulator.Initialize()
+            metrics["build_time_s"] = time.perf_counter() - wall0
+            state["defer"] = True
+            if "signal" in state:  # arrived between the build and the loop
+                raise RunInterrupted(state["signal"])
+            sim_wall0 = time.perf_counter()
+            status, message = _simulate(sim, simulator, root, state, progress, wall0)
+            if status == "ok":
+                sim.logger.write_row(sim.logger.GetMyContextFromRoot(root))  # final row at the end time
+            metrics["status"], metrics["message"] = status, message
+            sim_wall = time.perf_counter() - sim_wall0
+            metrics["simulate_wall_time_s"] = sim_wall
+            metrics["realtime_factor"] = root.get_time() / sim_wall if sim_wall > 0 else None
+        except RunInterrupted:
+            state["defer"] = True
+            metrics["status"] = "interrupted"
+        except Exception as exc:
+            state["defer"] = True
+            metrics["status"] = "failed"
+            metrics["message"] = f"{type(exc).__name__}: {exc}"
+            if sim is None:
+                raise
+        finally:
+            state["defer"] = True
+            if sim_context is not None:
+                metrics["sim_time_s"] = sim_context.get_time()
+            if "signal" in state:
+                name = signal.Signals(state["signal"]).name
+                metrics["status"] = "interrupted"
+                metrics["signal"] = name
+                where = ("during the build" if sim_context is None or "build_time_s" not in metrics
+                         else f"at t = {metrics['sim_time_s']:.6g} s")
+                metrics["message"] = (f"interrupted by {name} {where}; the results up to then are kept")
+            wall = time.perf_counter() - wall0
+            metrics["wall_time_s"] = wall
+            if sim is not None:
+                _finish(sim, sim_context, scenario, metrics, out_dir)
+            write_json(out_dir / "metrics.json", metrics)
     return metrics
+
+
+def _simulate(sim, simulator, root, state: dict, progress, wall0) -> tuple[str, str]:
+    """Advance to the scenario's duration in chunks; returns ``(status, message)``."""
+    scenario = sim.scenario
+    duration = scenario.simulation.duration
+    chunk = max(duration / 100.0, scenario.simulation.time_step)
+    env = sim.handles.get("environment")
+    if env is not None and env.sheaths:  # the sheath lock is updated between chunks
+        chunk = min(chunk, env.max_chunk)
+    plant_context = sim.plant.GetMyMutableContextFromRoot(root)
+    t = 0.0
+    while t < duration - 1e-12:
+        t = min(t + chunk, duration)
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected below
+                simulator.AdvanceTo(t)
+        except RunInterrupted:
+            raise
+        except Exception as exc:
+            # A solver failure, or a model evaluated on a state that has blown up, is a
+            # divergence; any other exception is a failure of the run.
+            pc = sim.plant.GetMyContextFromRoot(root)
+            blown = not np.all(np.isfinite(sim.plant.GetPositionsAndVelocities(pc)))
+            if blown or isinstance(exc, RuntimeError):
+                return "diverged", (f"{'non-finite state' if blown else 'solver failure'} at "
+                                    f"t = {root.get_time():.6g} s: {exc}")
+            return "failed", f"{type(exc).__name__} at t = {root.get_time():.6g} s: {exc}"
+        if "signal" in state:
+            return "interrupted", ""
+        if "diverged" in state:
+            return "diverged", state["diverged"]
+        if "left_workspace" in state:
+            return "left_workspace", state["left_workspace"]
+        for e in sim.events.events:
+            if e.kind in STOPPING_EVENTS:
+                return STOPPING_EVENTS[e.kind], f"t = {e.time:.6g} s: {e.detail}"
+        if env is not None and env.sheaths:
+            env.between_chunks(plant_context)
+        if progress is not None:
+            progress(root.get_time(), duration, time.perf_counter() - wall0)
+    return "ok", ""
+
+
+def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path) -> None:
+    """Close the log, compute the metrics and save the replay; never loses the run."""
+    sim.logger.close()
+    try:
+        metrics["robots"] = compute_metrics(sim, sim.logger.data())
+        mon = sim.handles.get("contact_monitor")
+        if mon is not None and sim_context is not None:
+            for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.simulation.time_step).items():
+                metrics["robots"].setdefault(name, {}).update(c)
+    except Exception as exc:  # never lose the run over a metrics problem
+        metrics["events"].append({"time": metrics["sim_time_s"], "kind": "metrics",
+                                  "detail": f"could not compute metrics: {exc}"})
+    viz = sim.handles.get("viz")
+    if viz is not None and viz.recording:  # outputs.replay: the Meshcat recording as replay.html
+        try:
+            viz.save_replay(out_dir / "replay.html")
+        except Exception as exc:  # never lose the run over the replay
+            metrics["events"].append({"time": metrics["sim_time_s"], "kind": "replay",
+                                      "detail": f"could not write replay.html: {exc}"})
+    metrics["events"] = [e.as_dict() for e in sim.events.events] + metrics["events"]

@@ -29,6 +29,12 @@ episode (re-armed when NIS falls below the threshold; at most one event per simu
 For a consistent estimator the false-alarm probability per sample is
 ``(1 - nis_probability)^nis_consecutive`` (1e-9 with the defaults).
 
+Stall events: when the estimator makes no update for ``stall_time`` seconds in a row (default
+0.5 s, at least 3 samples) because too few readings are usable (every sensor dead, NaN or
+saturated: the EKF then only predicts; the LM needs 5 sensors and holds its last estimate),
+``events.add(t, "tracking_stalled", ...)`` is called once per episode.  The runner ends such a
+run with status "estimator_stalled": its estimate no longer follows the robot.
+
 Ports (identical for both)
 --------------------------
 Inputs:
@@ -48,6 +54,7 @@ Outputs (held between updates; before the first update: the prior / initial gues
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -106,13 +113,14 @@ class _Out(_Immutable):
     pose_cov: np.ndarray     # (36,)
     nis: np.ndarray          # (2,)
     exceed_run: int = 0      # consecutive samples with NIS above threshold
+    stale_run: int = 0       # consecutive samples that used no reading
 
 
 class _EstimatorBase(LeafSystem):
     """Ports, timing, measurement assembly and NIS events shared by the estimators."""
 
     def __init__(self, sensors, *, noise_std, sample_rate, offset, nis_probability,
-                 nis_consecutive, events, name):
+                 nis_consecutive, events, name, stall_time=0.5):
         super().__init__()
         arr, sensor_offset = _sensor_layout(sensors)
         self._array = arr
@@ -135,6 +143,9 @@ class _EstimatorBase(LeafSystem):
         if int(nis_consecutive) != nis_consecutive or nis_consecutive < 1:
             raise ValueError(f"nis_consecutive must be a positive integer, got {nis_consecutive}")
         self._nis_consecutive = int(nis_consecutive)
+        if not (np.isfinite(stall_time) and stall_time > 0):
+            raise ValueError(f"stall_time must be finite and > 0 (s), got {stall_time}")
+        self._stall_samples = max(3, int(math.ceil(float(stall_time) * rate)))
         self._events = events
         self._name = name
         self._readings = self.DeclareVectorInputPort("readings", 3 * n)
@@ -209,6 +220,17 @@ class _EstimatorBase(LeafSystem):
                 "unmodelled field)", once_key=f"nis:{self._name}:{int(t)}")
         return run
 
+    def _stall_event(self, t, used_rows: int, prev_run: int) -> int:
+        """Update the run of samples that used no reading; one "tracking_stalled" event per episode."""
+        run = prev_run + 1 if used_rows == 0 else 0
+        if run == self._stall_samples and self._events is not None:
+            self._events.add(
+                t, "tracking_stalled",
+                f"{self._name}: no usable sensor reading for {run} consecutive samples "
+                f"({run * self._period:.3g} s): every sensor is dead, NaN or saturated, so the "
+                "estimate no longer follows the robot", once_key=f"stall:{self._name}:{t:.9g}")
+        return run
+
 
 # ====================================================================================== EKF
 @dataclass(frozen=True)
@@ -248,7 +270,7 @@ class DipoleEkfEstimator(_EstimatorBase):
                                         self._outputs(e.x, e.P, np.nan, 0)))
 
     @staticmethod
-    def _outputs(x, P, nis, dof, run=0) -> _Out:
+    def _outputs(x, P, nis, dof, run=0, stale=0) -> _Out:
         idx = [0, 1, 2, 6, 7, 8]
         pose_cov = P[np.ix_(idx, idx)]
         T = np.zeros((6, 5))
@@ -256,7 +278,7 @@ class DipoleEkfEstimator(_EstimatorBase):
         T[3:, 3:] = tangent_basis(x[6:])
         C = T.T @ pose_cov @ T
         return _Out(np.concatenate([x[:3], x[6:]]), C.reshape(-1), pose_cov.reshape(-1),
-                    np.array([nis, float(dof)]), run)
+                    np.array([nis, float(dof)]), run, stale)
 
     def _update(self, context, state):
         ekf_update(self, context, state)
@@ -272,7 +294,8 @@ def ekf_update(system, context, state):
     t = context.get_time()
     res = ekf.step(z, t, mask=mask)
     run = system._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
-    out = system._outputs(ekf.x, ekf.P, res.nis, res.dof, run)
+    stale = system._stall_event(t, int(res.dof), s.out.stale_run)
+    out = system._outputs(ekf.x, ekf.P, res.nis, res.dof, run, stale)
     state.get_mutable_abstract_state(system._state).set_value(_EkfState(ekf.x.copy(), ekf.P.copy(), ekf.t, out))
 
 
@@ -331,11 +354,12 @@ class DipoleLmEstimator(_EstimatorBase):
     def _update(self, context, state):
         s, t, res = self._lm_solve(context, 5)  # 5-DoF pose: at least 5 usable sensors
         if res is None:  # hold the last estimate
-            out = _Out(s.out.poses, s.out.covariance, s.out.pose_cov, np.array([np.nan, 0.0]), 0)
+            stale = self._stall_event(t, 0, s.out.stale_run)  # no update was made
+            out = _Out(s.out.poses, s.out.covariance, s.out.pose_cov, np.array([np.nan, 0.0]), 0, stale)
             state.get_mutable_abstract_state(self._state).set_value(_LmState(s.last, s.k + 1, out))
             return
         run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
         C = res.covariance
         out = _Out(res.pose, C.reshape(-1), tangent_to_pose_covariance(C, res.orientation).reshape(-1),
-                   np.array([res.nis, float(res.dof)]), run)
+                   np.array([res.nis, float(res.dof)]), run, 0)
         state.get_mutable_abstract_state(self._state).set_value(_LmState(res, s.k + 1, out))

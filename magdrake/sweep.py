@@ -1,6 +1,6 @@
 """Design-study execution: parameter sweeps and optimisation, serial or on Dask.
 
-``magdrake sweep STUDY [--workers N | --scheduler ADDRESS] [--out DIR] [--resume]``
+``magdrake sweep STUDY [--workers N [--host HOST] | --scheduler ADDRESS] [--out DIR] [--resume]``
 
 Every variant is an independent simulation: the worker receives the base scenario as YAML
 *text* with ``--set`` overrides (Drake objects do not pickle), applies and validates them
@@ -12,11 +12,15 @@ resumes from) and ``results.parquet`` (rewritten at most once a second and at th
 Statuses: ``ok``, ``diverged``, ``failed`` (from the run), ``invalid`` (the override or the
 resulting scenario does not validate, or the scenario cannot be built; the message says why) and
 ``crashed`` (the worker process died or the task raised outside the run).  None aborts the
-sweep; ``--resume`` skips every variant whose id already has a row, except ``crashed`` ones.
+sweep; ``--resume`` skips every variant whose id already has a row, except ``crashed`` ones and
+those whose run folder does not back up their row (:func:`verify_resumed_rows`; one line each).
+A damaged ``results.csv`` or ``sweep.json`` is a :class:`SweepError` naming the file.
 
 Executors: ``--workers 0`` runs serially in this process; ``--workers N`` (default: one per
-core) starts a local Dask cluster of N worker processes with one thread each, the scheduler
-and workers bound to 127.0.0.1; ``--scheduler ADDRESS`` connects to an existing scheduler.
+core) starts a local Dask cluster of N worker processes with one thread each, every listening
+socket (scheduler, workers, nannies, dashboard) on 127.0.0.1 unless ``--host`` names another
+address (with a warning: the cluster is then reachable from the network); ``--scheduler
+ADDRESS`` connects to an existing scheduler.
 
 A study with an ``objective`` runs ``scipy.optimize.differential_evolution`` instead of the
 sampling design; its ``workers=`` map function evaluates each generation as one batch through
@@ -31,6 +35,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import io
 import json
 import math
 import os
@@ -91,6 +96,11 @@ def evaluate_variant(task: dict) -> dict:
             row.update(status="invalid", message=f"cannot build: {exc}", run_dir=task["run_rel"])
         except Exception as exc:  # a failure of this variant only
             row.update(status="failed", message=f"{type(exc).__name__}: {exc}", run_dir=task["run_rel"])
+            try:  # what run_scenario wrote before raising, so that the row agrees with its folder
+                written = json.loads((Path(task["run_dir"]) / "metrics.json").read_text(encoding="utf-8"))
+                row["metrics"] = {m: extract_metric(written, m) for m in task["metrics"]}
+            except (OSError, ValueError, TypeError):
+                pass
     row["wall_time_s"] = time.perf_counter() - t0
     return row
 
@@ -173,16 +183,47 @@ def default_worker_count() -> int:
         return os.cpu_count() or 1
 
 
+LOOPBACK = "127.0.0.1"
+
+
+def check_listen_host(host: str) -> bool:
+    """Raise :class:`SweepError` unless this machine can listen on ``host``; True when ``host``
+    is a loopback address (nothing then reaches the cluster from the network)."""
+    import ipaddress
+
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise SweepError(f"--host {host!r}: not an address or host name ({exc}); expected an address of "
+                         f"this machine, e.g. 0.0.0.0 (every interface) or a LAN address such as 10.0.0.5")
+    family, _, _, _, addr = infos[0]
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.bind(addr[:2] if family == socket.AF_INET else addr)
+    except OSError as exc:
+        raise SweepError(f"--host {host}: cannot listen on that address ({exc.strerror}); expected an "
+                         f"address of this machine, e.g. 0.0.0.0 (every interface) or a LAN address")
+    return all(ipaddress.ip_address(i[4][0].split("%")[0]).is_loopback for i in infos)
+
+
+def _with_port(host: str, port: int = 0) -> str:
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+
+
 @contextlib.contextmanager
 def open_executor(workers: Optional[int] = None, scheduler: Optional[str] = None, client=None,
-                  out_dir: Optional[Path] = None, log: Callable = print):
+                  out_dir: Optional[Path] = None, log: Callable = print, host: Optional[str] = None):
     """An executor as a context manager.
 
     ``client``: use this ``distributed.Client`` (left open); ``scheduler``: connect to that
     address (the cluster is left running); ``workers == 0``: serial; otherwise a local cluster of
-    ``workers`` processes (default one per core), ``threads_per_worker=1``, every socket on
-    127.0.0.1 (scheduler, workers, nannies, dashboard on a random port).
+    ``workers`` processes (default one per core), ``threads_per_worker=1``, every listening
+    socket (scheduler, workers, nannies, their HTTP/dashboard ports, random ports) on ``host``:
+    127.0.0.1 unless given (``magdrake sweep --host``, which warns that the cluster is then
+    reachable from the network).
     """
+    if host is not None and (client is not None or scheduler or workers == 0):
+        raise SweepError("--host applies to the local Dask cluster only (not with --scheduler or --workers 0)")
     if client is not None:
         ex = DaskExecutor(client)
         _check_workers(client, out_dir, log)
@@ -212,8 +253,12 @@ def open_executor(workers: Optional[int] = None, scheduler: Optional[str] = None
     from distributed import Client, LocalCluster
 
     n = workers or default_worker_count()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=":0", silence_logs=logging.CRITICAL)
+    host = host or LOOPBACK
+    # host= binds the scheduler, nannies and workers (and the workers' HTTP ports); the scheduler's
+    # dashboard takes its own address, and a bare ":0" there would listen on every interface.
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=host,
+                           dashboard_address=_with_port(host), worker_dashboard_address=None,
+                           silence_logs=logging.CRITICAL)
     c = Client(cluster)
     try:
         ex = DaskExecutor(c, f"local Dask cluster, {n} worker process(es) x 1 thread at {cluster.scheduler_address}")
@@ -307,28 +352,81 @@ class ResultsStore:
         self.parquet_path = self.out_dir / "results.parquet"
         self.columns, self.kinds = list(columns), dict(kinds)
         self.rows: dict = {}
+        self.header: list = []
+        self.cut_line: Optional[tuple] = None  # (line number, variant id) of a dropped cut last line
         self._fh = None
         self._last_parquet = 0.0
 
     def exists(self) -> bool:
         return self.csv_path.is_file() and self.csv_path.stat().st_size > 0
 
+    def _damaged(self, what: str) -> SweepError:
+        return SweepError(f"{self.csv_path}: {what}; expected the results journal that magdrake sweep writes "
+                          f"(a CSV table with a header line). Delete it to run every variant again, or run "
+                          f"without --resume into a new --out")
+
     def load(self) -> dict:
-        """Rows of an existing journal by variant id (the last row of an id wins); a line cut
-        by an interruption is dropped.  Columns the study no longer has are kept."""
-        with open(self.csv_path, newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, [])
-            for extra in header:
-                if extra not in self.kinds:
-                    self.columns.append(extra)
-                    self.kinds[extra] = "auto"
-            for line in reader:
-                if len(line) != len(header):
+        """Rows of an existing journal by variant id (the last row of an id wins).  Columns the
+        study no longer has are kept.  The last line, when an interruption cut it (no line end,
+        an open quote or a short row), is dropped and reported in ``cut_line``; any other damage
+        (not UTF-8, no results header, a mid-file row of the wrong length, a value that does not
+        decode) raises :class:`SweepError` naming the file and line."""
+        data = self.csv_path.read_bytes()
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            if exc.end != len(data) or exc.reason != "unexpected end of data":
+                raise self._damaged(f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+            text = data[:exc.start].decode("utf-8")  # a character cut at the very end: a cut line
+        reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+        records = []  # (first line, last line, fields)
+        start = 1
+        try:
+            for fields in reader:
+                records.append((start, reader.line_num, fields))
+                start = reader.line_num + 1
+        except csv.Error as exc:
+            if "unexpected end of data" not in str(exc):  # an open quote at the end: a cut line
+                raise self._damaged(f"line {reader.line_num} is not CSV ({exc})") from None
+            records.append((start, reader.line_num, None))
+        self.cut_line = None
+        if records and (records[-1][2] is None or not text.endswith(("\n", "\r"))):
+            first, _, fields = records.pop()
+            self.cut_line = (first, fields[0] if fields else "")
+        if not records:
+            raise self._damaged("line 1, the header, is cut off" if self.cut_line else "no header line")
+        header = records[0][2]
+        missing = [c for c in ("variant_id", "status") if c not in header]
+        if missing:
+            raise self._damaged(f"line 1 is not a results header (no {' or '.join(missing)} column in "
+                                f"{_short(','.join(header))!r})")
+        if len(set(header)) != len(header):
+            raise self._damaged("line 1, the header, names a column twice")
+        self.header = list(header)
+        for extra in header:
+            if extra not in self.kinds:
+                self.columns.append(extra)
+                self.kinds[extra] = "auto"
+        for k, (first, _, line) in enumerate(records[1:], 2):
+            if len(line) != len(header):
+                if k == len(records) and self.cut_line is None:  # the last row, cut short
+                    self.cut_line = (first, line[0] if line else "")
                     continue
-                row = {c: _decode(t, self.kinds.get(c, "auto")) for c, t in zip(header, line)}
-                if row.get("status") in STATUSES and row.get("variant_id"):
-                    self.rows[row["variant_id"]] = row
+                raise self._damaged(f"line {first} has {len(line)} fields, the header {len(header)}")
+            row = {}
+            for c, t in zip(header, line):
+                kind = self.kinds.get(c, "auto")
+                try:
+                    row[c] = _decode(t, kind)
+                except ValueError:
+                    raise self._damaged(f"line {first}, column {c}: {_short(t)!r} is not "
+                                        f"{'a number' if kind == 'float' else 'an integer'}") from None
+            if row.get("status") not in STATUSES:
+                raise self._damaged(f"line {first}: status {_short(row.get('status'))!r} is not one of "
+                                    f"{', '.join(STATUSES)}")
+            if not row.get("variant_id"):
+                raise self._damaged(f"line {first}: no variant_id")
+            self.rows[row["variant_id"]] = row
         return self.rows
 
     def _write_csv(self) -> None:
@@ -458,21 +556,207 @@ def _sha(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _refresh_metrics(store: ResultsStore, study: Study) -> None:
-    """Re-read the study's metrics from finished run folders (a resumed study may list new ones)."""
-    for row in store.rows.values():
-        folder = row.get("run_dir")
-        if row.get("status") not in ("ok", "diverged", "failed") or not folder:
-            continue
-        path = store.out_dir / folder / "metrics.json"
-        if not path.is_file():
+RAN_STATUSES = ("ok", "diverged", "failed")  # rows with a run folder and its metrics.json
+VALUE_RTOL = 1e-9  # stored values against their run folder: float text round-off only
+
+
+def _norm(v):
+    if isinstance(v, np.generic):
+        v = v.item()
+    return None if isinstance(v, float) and math.isnan(v) else v
+
+
+def _same(a, b, subset: bool = False) -> bool:
+    """Two stored values agree: numbers to VALUE_RTOL (booleans as 0/1), strings exactly or as
+    the same JSON, lists item by item, mappings key by key (``subset``: only ``b``'s keys, for a
+    scenario field against the override that set part of it); None and NaN are both "missing"."""
+    a, b = _norm(a), _norm(b)
+    if a is None or b is None:
+        return a is None and b is None
+    if isinstance(a, str) or isinstance(b, str):
+        if a == b:
+            return True
+        try:
+            a2 = json.loads(a) if isinstance(a, str) else a
+            b2 = json.loads(b) if isinstance(b, str) else b
+        except ValueError:
+            return False
+        return not (isinstance(a2, str) and isinstance(b2, str)) and _same(a2, b2, subset)
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(float(a), float(b), rel_tol=VALUE_RTOL, abs_tol=0.0)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y, subset) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        if not subset and set(a) != set(b):
+            return False
+        return all(k in a and _same(a[k], v, subset) for k, v in b.items())
+    return False
+
+
+def _first_line(exc) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _read_run_file(path: Path, label: str, parse):
+    """(value, None) or (None, why ``path`` is unusable)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None, f"{label} is missing"
+    except OSError as exc:
+        return None, f"{label} cannot be read ({exc.strerror})"
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return None, f"{label} is not UTF-8 text (byte {exc.start})"
+    try:
+        return parse(text), None
+    except Exception as exc:  # json.JSONDecodeError, yaml.YAMLError
+        return None, f"{label} does not parse ({_first_line(exc)})"
+
+
+def _tree_get(tree, path: str):
+    """(True, value) at a ``--set`` path of a raw scenario tree, or (False, None)."""
+    from .scenario_io import _split_path
+
+    node = tree
+    for part in _split_path(path):
+        if isinstance(part, int):
+            if not isinstance(node, list) or not -len(node) <= part < len(node):
+                return False, None
+        elif not isinstance(node, dict) or part not in node:
+            return False, None
+        node = node[part]
+    return True, node
+
+
+def stored_variant_problem(store: ResultsStore, study: Study, ctx, row: dict, variant: Variant) -> Optional[str]:
+    """Why a finished row of a resumed sweep cannot be kept, or None.  The row's parameters must
+    be the variant's; an ``invalid`` row must have no finished run; a row that ran must name
+    ``runs/<variant_id>``, whose ``metrics.json`` parses and gives the row's status and every
+    metric column of results.csv (to VALUE_RTOL), and whose ``scenario.yaml`` holds the value of
+    every override of the study, of ``--set`` and of the variant."""
+    import yaml
+
+    from .scenario_io import ScenarioError, _Loader
+
+    vid = row["variant_id"]
+    for p in study.parameters:
+        c = f"param:{p.path}"
+        if not _same(row.get(c), variant.params.get(p.path)):
+            return (f"results.csv records {c} = {_short(row.get(c))}, but the variant id stands for "
+                    f"{_short(variant.params.get(p.path))}")
+    rel = f"runs/{vid}"
+    if row.get("status") == "invalid":  # no run, or one whose build failed (metrics.json: failed)
+        metrics, why = _read_run_file(store.out_dir / rel / "metrics.json", "", json.loads)
+        if why is None and isinstance(metrics, dict) and metrics.get("status") in ("ok", "diverged"):
+            return f"results.csv has status 'invalid', but {rel}/metrics.json records a run ({metrics['status']!r})"
+    if row.get("status") not in RAN_STATUSES:
+        return None
+    if row.get("run_dir") != rel:
+        return f"results.csv gives the run folder {row.get('run_dir')!r}, expected {rel!r}"
+    folder = store.out_dir / rel
+    label = f"{rel}/metrics.json"
+    metrics, why = _read_run_file(folder / "metrics.json", label, json.loads)
+    if why:
+        return why
+    if not isinstance(metrics, dict) or "status" not in metrics:
+        return f"{label} is not a run's metrics (a JSON object with a status)"
+    if metrics["status"] != row["status"]:
+        return f"{label} has status {_short(metrics['status'])!r}, results.csv {row['status']!r}"
+    for c in store.header:
+        if not c.startswith("metric:"):
             continue
         try:
-            metrics = json.loads(path.read_text())
-        except (OSError, ValueError):
+            want = _encode(extract_metric(metrics, c[len("metric:"):]), "auto")
+        except ValueError:  # not a metric path (a foreign column): nothing to compare
             continue
-        for m in study.metrics:
+        if not _same(row.get(c), want):
+            return f"{label} has {c[len('metric:'):]} = {_short(want)}, results.csv {_short(row.get(c))}"
+    label = f"{rel}/scenario.yaml"
+    tree, why = _read_run_file(folder / "scenario.yaml", label, lambda t: yaml.load(t, Loader=_Loader))
+    if why:
+        return why
+    if not isinstance(tree, dict):
+        return f"{label} is not a scenario (a YAML mapping)"
+    for assignment in ctx.overrides + variant.overrides():
+        path, text = (t.strip() for t in assignment.split("=", 1))
+        try:
+            want = yaml.load(text, Loader=_Loader)
+            found, have = _tree_get(tree, path)
+        except (yaml.YAMLError, ScenarioError):  # validated when the sweep started
+            continue
+        if not found:
+            return f"{label} has no {path}, which the study sets to {_short(want)}"
+        if not _same(have, want, subset=True):
+            return f"{label} has {path} = {_short(have)}, the study sets {_short(want)}"
+    return None
+
+
+def _row_variant(row: dict, study: Study) -> Optional[Variant]:
+    """The variant an optimisation row stands for (its parameters give its id), else None."""
+    params = {}
+    for p in study.parameters:
+        v = row.get(f"param:{p.path}")
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            return None
+        params[p.path] = int(round(v)) if p.integer else float(v)
+    v = make_variant(params)
+    return v if v.variant_id == row.get("variant_id") else None
+
+
+def verify_resumed_rows(store: ResultsStore, study: Study, ctx, log: Callable = print) -> list:
+    """Drop (so that they run again) the loaded rows of this study's variants whose run folder
+    does not back them up (:func:`stored_variant_problem`), with one line each; returns their ids.
+    Rows of variants the study no longer has are kept as they are."""
+    if study.objective is None:
+        design = {v.variant_id: v for v in study_variants(study)}
+        variant_of = design.get
+    else:
+        variant_of = lambda vid: _row_variant(store.rows[vid], study)  # noqa: E731
+    dropped = []
+    for vid in list(store.rows):
+        v = variant_of(vid)
+        if v is None:
+            continue
+        why = stored_variant_problem(store, study, ctx, store.rows[vid], v)
+        if why:
+            log(f"resume: variant {vid}: {why}; running it again")
+            del store.rows[vid]
+            dropped.append(vid)
+    return dropped
+
+
+def _refresh_metrics(store: ResultsStore, study: Study) -> None:
+    """Metrics the study lists but results.csv has no column for (a resumed study may list new
+    ones), read from the finished run folders."""
+    new = [m for m in study.metrics if f"metric:{m}" not in store.header]
+    if not new:
+        return
+    for row in store.rows.values():
+        folder = row.get("run_dir")
+        if row.get("status") not in RAN_STATUSES or not folder:
+            continue
+        metrics, why = _read_run_file(store.out_dir / folder / "metrics.json", "", json.loads)
+        if why or not isinstance(metrics, dict):
+            continue
+        for m in new:
             row[f"metric:{m}"] = _encode(extract_metric(metrics, m), "auto")
+
+
+def read_sweep_meta(path: Path) -> dict:
+    """``sweep.json`` of a results folder; :class:`SweepError` naming it when it is damaged."""
+    fix = (f"run without --resume into a new --out, or, if the results in {path.parent} are this "
+           f"study's, delete sweep.json (it is written again; the check that they come from the same "
+           f"base scenario is then skipped once)")
+    meta, why = _read_run_file(path, str(path), json.loads)
+    if why is None and not (isinstance(meta, dict) and isinstance(meta.get("fingerprint", {}), dict)):
+        why = f"{path} is not a JSON object with a fingerprint object"
+    if why:
+        raise SweepError(f"{why}; expected the sweep's metadata that magdrake sweep writes "
+                         f"({{\"study\": ..., \"fingerprint\": {{...}}}}): {fix}")
+    return meta
 
 
 def _describe_row(row: dict, study: Study) -> str:
@@ -492,13 +776,16 @@ def _short(v) -> str:
 
 def run_sweep(study: Study, out_dir, *, workers: Optional[int] = None, scheduler: Optional[str] = None,
               client=None, resume: bool = False, extra_overrides: Iterable[str] = (),
-              on_row: Optional[Callable[[dict], None]] = None, log: Callable = print) -> SweepSummary:
+              on_row: Optional[Callable[[dict], None]] = None, log: Callable = print,
+              host: Optional[str] = None) -> SweepSummary:
     """Run a study (its sampling design, or its optimisation when it has an objective).
 
     Writes ``out_dir``/``study.yaml``, ``sweep.json`` (what the results were made from),
     ``results.csv``, ``results.parquet``, ``runs/<variant_id>/`` and, for an objective,
     ``optimum.json``.  ``resume``: continue an existing folder, skipping variants with a row
-    (``crashed`` rows are run again); without it an existing results folder is an error.
+    (``crashed`` rows are run again, and so is every variant whose run folder does not back up
+    its row: :func:`verify_resumed_rows`); without it an existing results folder is an error.
+    ``host``: the address the local Dask cluster listens on (default 127.0.0.1).
     ``on_row(row)`` is called after each stored row (an exception there stops the sweep; the
     rows so far stay written).
     """
@@ -514,11 +801,15 @@ def run_sweep(study: Study, out_dir, *, workers: Optional[int] = None, scheduler
             raise SweepError(f"{out_dir} already holds sweep results; pass --resume to continue them "
                              f"or choose another --out")
         if meta_path.is_file():
-            old = json.loads(meta_path.read_text()).get("fingerprint", {})
+            old = read_sweep_meta(meta_path).get("fingerprint", {})
             if old and old != ctx.fingerprint:
                 raise SweepError(f"{out_dir} holds results of a different base scenario or overrides "
                                  f"({old.get('base_label')}, {old.get('overrides')}); choose another --out")
         store.load()
+        if store.cut_line:
+            log(f"resume: {store.csv_path.name} line {store.cut_line[0]} was cut off (an interrupted "
+                f"write), dropped; its variant runs again")
+        verify_resumed_rows(store, study, ctx, log)
         _refresh_metrics(store, study)
     meta_path.write_text(json.dumps({"study": study.name, "fingerprint": ctx.fingerprint}, indent=2) + "\n")
     (out_dir / "study.yaml").write_text(study_to_yaml(study))
@@ -526,7 +817,7 @@ def run_sweep(study: Study, out_dir, *, workers: Optional[int] = None, scheduler
     summary = SweepSummary(out_dir=out_dir, executor="")
     try:
         if study.objective is not None:
-            _optimise(study, ctx, store, summary, workers, scheduler, client, on_row, log)
+            _optimise(study, ctx, store, summary, workers, scheduler, client, on_row, log, host)
         else:
             variants = study_variants(study)
             done = {vid for vid, r in store.rows.items() if r.get("status") in DONE_STATUSES}
@@ -535,7 +826,7 @@ def run_sweep(study: Study, out_dir, *, workers: Optional[int] = None, scheduler
             if summary.skipped:
                 log(f"resume: {summary.skipped} of {len(variants)} variants already done, skipped")
             if todo:
-                with open_executor(workers, scheduler, client, out_dir, log) as ex:
+                with open_executor(workers, scheduler, client, out_dir, log, host) as ex:
                     summary.executor = ex.description
                     log(f"{study.name}: {len(todo)} variant(s) on {ex.description}")
                     for k, raw in enumerate(ex.run(ctx.task(v) for v in todo), 1):
@@ -610,6 +901,12 @@ class _Optimisation:
         todo = {}
         for v in variants:
             r = self.store.rows.get(v.variant_id)
+            if r is not None and _row_variant(r, self.study) is None:  # its parameters are not v's
+                why = stored_variant_problem(self.store, self.study, self.ctx, r, v)
+                self.log(f"resume: variant {v.variant_id}: {why or 'its parameters do not give its id'}; "
+                         f"running it again")
+                del self.store.rows[v.variant_id]
+                r = None
             if (r is None or r.get("status") not in DONE_STATUSES) and v.variant_id not in todo:
                 todo[v.variant_id] = v
         for raw in self.ex.run(self.ctx.task(v) for v in todo.values()):
@@ -639,12 +936,12 @@ class _Optimisation:
         return self.evaluate([x], -1)[0]
 
 
-def _optimise(study, ctx, store, summary, workers, scheduler, client, on_row, log) -> None:
+def _optimise(study, ctx, store, summary, workers, scheduler, client, on_row, log, host=None) -> None:
     from scipy.optimize import differential_evolution
 
     cfg = study.objective.optimizer
     _, kinds = result_columns(study)
-    with open_executor(workers, scheduler, client, ctx.out_dir, log) as ex:
+    with open_executor(workers, scheduler, client, ctx.out_dir, log, host) as ex:
         summary.executor = ex.description
         opt = _Optimisation(study, ctx, store, ex, kinds, on_row, log)
         n = len(study.parameters)
@@ -685,6 +982,10 @@ def make_sweep_parser() -> argparse.ArgumentParser:
                    help="local Dask cluster of N worker processes (default: one per core; 0: serial in this process)")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers need magdrake installed)")
+    p.add_argument("--host", metavar="HOST",
+                   help="listen address of the local Dask cluster (scheduler, workers, nannies, dashboard; "
+                        "default 127.0.0.1, loopback only). Anything else makes the cluster reachable from "
+                        "the network, without authentication")
     p.add_argument("--out", help="results folder (default: sweeps/<study name>)")
     p.add_argument("--resume", action="store_true", help="continue the results in --out, skipping finished variants")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
@@ -713,12 +1014,20 @@ def sweep_main(argv=None) -> int:
     if args.workers is not None and args.workers < 0:
         print("magdrake sweep: error: --workers must be >= 0", file=sys.stderr)
         return 2
+    if args.host is not None and (args.scheduler or args.workers == 0):
+        print("magdrake sweep: error: --host applies to the local Dask cluster only (not with --scheduler "
+              "or --workers 0)", file=sys.stderr)
+        return 2
     log = (lambda *a, **k: None) if args.quiet else (lambda msg: print(msg, flush=True))
     try:
+        if args.host is not None and not check_listen_host(args.host):
+            print(f"magdrake sweep: warning: --host {args.host}: the local Dask cluster (scheduler, workers, "
+                  f"nannies, dashboard) listens on {args.host} and is reachable from the network; Dask has "
+                  f"no authentication by default", file=sys.stderr, flush=True)
         study = load_study(args.study)
         out = Path(args.out) if args.out else Path("sweeps") / study.name
         summary = run_sweep(study, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                            extra_overrides=args.set, log=log)
+                            extra_overrides=args.set, log=log, host=args.host)
     except (SweepError, StudyError, ScenarioError, ValueError, FileNotFoundError, OSError) as exc:
         print(f"magdrake sweep: error: {exc}", file=sys.stderr)
         return 2

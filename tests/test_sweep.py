@@ -18,7 +18,8 @@ import yaml
 
 from magdrake.study import (StudyError, bundled_studies, extract_metric, load_study, parse_study_text,
                             study_variants, variant_id)
-from magdrake.sweep import ResultsStore, SweepError, result_columns, run_sweep, sweep_main
+from magdrake.sweep import (ResultsStore, SweepError, open_executor, result_columns, run_sweep, sweep_main,
+                            verify_resumed_rows)
 
 # Six tiny variants: Helmholtz current x capsule mass, one mass invalid (two variants).
 SWEEP = textwrap.dedent("""
@@ -342,6 +343,229 @@ def test_sweep_on_separately_started_scheduler_and_worker(study_file, tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(5)
+
+
+# ---------------------------------------------------------------------------------------------
+# Listening sockets of a local cluster
+# ---------------------------------------------------------------------------------------------
+def _listening() -> set:
+    """(ip, port) of every listening TCP socket of this process and its children (the workers)."""
+    psutil = pytest.importorskip("psutil")  # a dependency of distributed
+    me = psutil.Process()
+    found = set()
+    for proc in [me] + me.children(recursive=True):
+        try:
+            conns = proc.net_connections(kind="tcp")
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+        found |= {(c.laddr.ip, c.laddr.port) for c in conns if c.status == psutil.CONN_LISTEN}
+    return found
+
+
+def _is_loopback(ip: str) -> bool:
+    import ipaddress
+
+    a = ipaddress.ip_address(ip.split("%")[0])
+    return (a.ipv4_mapped or a).is_loopback if a.version == 6 else a.is_loopback
+
+
+def _cluster_ports(client) -> set:
+    """Ports the scheduler reports: its own, its dashboard, each worker's, nanny's and HTTP port."""
+    from urllib.parse import urlparse
+
+    info = client.scheduler_info()
+    ports = {urlparse(info["address"]).port, *info["services"].values()}
+    for addr, w in info["workers"].items():
+        ports |= {urlparse(addr).port, urlparse(w["nanny"]).port, *w.get("services", {}).values()}
+    return ports
+
+
+def test_local_cluster_listens_on_loopback_only_unless_host_is_given():
+    """Every listening socket of a local sweep cluster (scheduler, dashboard, nanny, worker and its
+    HTTP port) is on loopback; with host=0.0.0.0 the same scan finds them on 0.0.0.0, so it would
+    catch a socket that escapes loopback (as the dashboard did with dashboard_address=':0')."""
+    with open_executor(workers=1, log=lambda *_: None) as ex:
+        ports = _cluster_ports(ex.client)
+        sockets = _listening()
+        assert len(ports) >= 5 and ports <= {port for _, port in sockets}  # the scan sees the cluster
+        assert [s for s in sockets if not _is_loopback(s[0])] == []
+    with open_executor(workers=1, log=lambda *_: None, host="0.0.0.0") as ex:
+        ports = _cluster_ports(ex.client)
+        exposed = {port for ip, port in _listening() if not _is_loopback(ip)}
+        assert ports <= exposed
+    with pytest.raises(SweepError, match="--host applies to the local Dask cluster only"):
+        with open_executor(workers=0, host="0.0.0.0"):
+            pass
+
+
+def test_sweep_host_option(study_file, tmp_path, monkeypatch, capsys):
+    """--host reaches run_sweep (and so the cluster) with a warning on stderr; loopback needs none;
+    a host this machine cannot listen on, or --host without a local cluster, is a one-line error."""
+    import magdrake.sweep as sweep_mod
+
+    seen = {}
+
+    def fake_run_sweep(study, out, **kw):
+        seen.update(kw)
+        return sweep_mod.SweepSummary(out_dir=Path(out), executor="fake")
+
+    monkeypatch.setattr(sweep_mod, "run_sweep", fake_run_sweep)
+    args = [str(study_file), "--out", str(tmp_path / "out"), "--no-plots", "--quiet"]
+    assert sweep_main(args + ["--host", "0.0.0.0"]) == 0 and seen["host"] == "0.0.0.0"
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "warning: --host 0.0.0.0" in err and "reachable from the network" in err
+    assert sweep_main(args + ["--host", "127.0.0.1"]) == 0 and seen["host"] == "127.0.0.1"
+    assert capsys.readouterr().err == ""
+    assert sweep_main(args) == 0 and seen["host"] is None  # the default: loopback (open_executor)
+    for extra, expected in ((["--host", "0.0.0.0", "--workers", "0"], "--host applies to the local Dask cluster"),
+                            (["--host", "0.0.0.0", "--scheduler", "tcp://127.0.0.1:1"], "not with --scheduler"),
+                            (["--host", "203.0.113.77"], "--host 203.0.113.77: cannot listen on that address")):
+        seen.clear()
+        assert sweep_main(args + extra) == 2 and not seen
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and expected in err, err
+
+
+# ---------------------------------------------------------------------------------------------
+# Resume: stored variants are checked against their run folders; damaged files are errors
+# ---------------------------------------------------------------------------------------------
+SMALL = textwrap.dedent("""
+    name: small
+    base: demo_capsule_helmholtz
+    overrides: ["simulation.duration=0.15"]
+    parameters:
+    - path: actuators[0].currents[0]
+      values: [1.0, 3.0]
+    - path: robots[0].mass
+      values: [0.004, 0.006]
+    metrics: [robots.capsule.orientation_rms_deg, "robots.capsule.final_position_m[2]", realtime_factor]
+""")
+
+
+def test_resume_reruns_variants_whose_run_folder_disagrees(tmp_path):
+    """The real resume path: a garbage metrics.json, a metrics.json whose value differs from
+    results.csv and a scenario.yaml that does not hold the variant's override each make that
+    variant run again, with one line naming it and why; the untouched variant is skipped."""
+    (tmp_path / "small.yaml").write_text(SMALL)
+    study = load_study(str(tmp_path / "small.yaml"))
+    out = tmp_path / "out"
+    run_sweep(study, out, workers=0, log=lambda *_: None)
+    ids = {(v.params["actuators[0].currents[0]"], v.params["robots[0].mass"]): v.variant_id
+           for v in study_variants(study)}
+    garbage, changed, moved, intact = ids[(1.0, 0.004)], ids[(1.0, 0.006)], ids[(3.0, 0.004)], ids[(3.0, 0.006)]
+    (out / "runs" / garbage / "metrics.json").write_bytes(b"\x00\x01 not json {")
+    m = json.loads((out / "runs" / changed / "metrics.json").read_text())
+    m["robots"]["capsule"]["orientation_rms_deg"] += 1.0
+    (out / "runs" / changed / "metrics.json").write_text(json.dumps(m))
+    scen = out / "runs" / moved / "scenario.yaml"
+    assert "mass: 0.004\n" in scen.read_text()
+    scen.write_text(scen.read_text().replace("mass: 0.004\n", "mass: 0.0045\n"))
+    t_intact = (out / "runs" / intact / "metrics.json").stat().st_mtime_ns
+
+    lines = []
+    summary = run_sweep(study, out, workers=0, resume=True, log=lines.append)
+    msgs = [ln for ln in lines if ln.startswith("resume: variant")]
+    assert len(msgs) == 3 and all("\n" not in ln and ln.endswith("; running it again") for ln in msgs)
+    assert any(garbage in ln and "metrics.json does not parse" in ln for ln in msgs), msgs
+    assert any(changed in ln and "orientation_rms_deg" in ln and "results.csv" in ln for ln in msgs), msgs
+    assert any(moved in ln and "scenario.yaml has robots[0].mass = 0.0045, the study sets 0.004" in ln
+               for ln in msgs), msgs
+    assert (summary.executed, summary.skipped, summary.statuses) == (3, 1, {"ok": 4})
+    assert (out / "runs" / intact / "metrics.json").stat().st_mtime_ns == t_intact
+    _check_results(out, 4)  # the re-run rows agree with their (rewritten) run folders
+    lines.clear()
+    again = run_sweep(study, out, workers=0, resume=True, log=lines.append)
+    assert again.executed == 0 and not [ln for ln in lines if ln.startswith("resume: variant")]
+
+    # the other side: a results.csv value that its run folder does not back up
+    from magdrake.sweep import _Context
+
+    cols, kinds = result_columns(study)
+    ctx = _Context(study, out)
+    for column, value, why in (("metric:realtime_factor", 123.0, "metrics.json has realtime_factor"),
+                               ("metric:robots.capsule.orientation_rms_deg", None, "orientation_rms_deg"),
+                               ("param:robots[0].mass", 0.005, "param:robots[0].mass = 0.005"),
+                               ("run_dir", f"runs/{garbage}", "run folder"),
+                               ("status", "invalid", "records a run"),
+                               ("status", "diverged", "has status 'ok', results.csv 'diverged'")):
+        store = ResultsStore(out, cols, kinds)
+        store.load()
+        store.rows[intact][column] = value
+        lines.clear()
+        assert verify_resumed_rows(store, study, ctx, lines.append) == [intact], column
+        assert len(lines) == 1 and intact in lines[0] and why in lines[0], lines
+        assert sorted(store.rows) == sorted(set(ids.values()) - {intact})
+    store = ResultsStore(out, cols, kinds)  # float text round-off is not a difference
+    store.load()
+    store.rows[intact]["metric:realtime_factor"] *= 1 + 1e-12
+    assert verify_resumed_rows(store, study, ctx, lines.append) == []
+
+
+def _journal(out: Path) -> Path:
+    """A results folder with one stored row (no simulation)."""
+    s = parse_study_text(SWEEP, "s.yaml")
+    cols, kinds = result_columns(s)
+    store = ResultsStore(out, cols, kinds)
+    out.mkdir(parents=True, exist_ok=True)
+    store.open()
+    store.add({"variant_id": "aaaaaaaaaaaa", "status": "ok", "message": "", "source": "sweep", "batch": 0,
+               "wall_time_s": 1.5, "run_dir": "runs/aaaaaaaaaaaa", "metric:realtime_factor": 2.5})
+    store.close()
+    return out / "results.csv"
+
+
+def _edit(path: Path, old: bytes, new: bytes) -> bytes:
+    data = path.read_bytes()
+    assert old in data
+    return data.replace(old, new, 1)
+
+
+@pytest.mark.parametrize("name, damage, expected", [
+    ("results.csv", lambda p: _edit(p, b"ok", b"\xff\xfe"), "results.csv: not UTF-8 text (byte"),
+    ("results.csv", lambda p: b"hello world\nnot a table\n", "line 1 is not a results header"),
+    ("results.csv", lambda p: p.read_bytes()[:14], "line 1, the header, is cut off"),
+    ("results.csv", lambda p: p.read_bytes().replace(b"\r\n", b"\r\nxyz,ok\r\n", 1),
+     "line 2 has 2 fields, the header"),
+    ("results.csv", lambda p: _edit(p, b",1.5,", b",abc,"), "line 2, column wall_time_s: 'abc' is not a number"),
+    ("results.csv", lambda p: _edit(p, b",ok,", b",okk,"), "line 2: status 'okk' is not one of ok, diverged"),
+    ("results.csv", lambda p: _edit(p, b",sweep,", b',"swe"ep,'), "line 2 is not CSV"),
+    ("sweep.json", lambda p: b'{"study": "\xff"}', "sweep.json is not UTF-8 text"),
+    ("sweep.json", lambda p: b'{"study": "tiny", "fingerprint": {', "sweep.json does not parse (Expecting"),
+    ("sweep.json", lambda p: b"[]", "sweep.json is not a JSON object with a fingerprint object"),
+])
+def test_damaged_results_folder_is_a_one_line_error(study_file, tmp_path, capsys, name, damage, expected):
+    """A damaged results.csv or sweep.json stops --resume with exit 2 and one line that names the
+    file, says what was expected and how to go on; the folder is left as it was."""
+    out = tmp_path / "out"
+    _journal(out)
+    (out / "sweep.json").write_text(json.dumps({"study": "tiny", "fingerprint": {}}))
+    path = out / name
+    path.write_bytes(damage(path))
+    before = {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()}
+    rc = sweep_main([str(study_file), "--out", str(out), "--resume", "--workers", "0", "--no-plots", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"magdrake sweep: error: {path}") and expected in err, err
+    assert "expected the " in err and "without --resume into a new --out" in err, err
+    assert {f.name: f.read_bytes() for f in out.iterdir() if f.is_file()} == before
+
+
+def test_store_drops_only_a_cut_last_line(tmp_path):
+    """A kill can cut the journal's last line anywhere: inside a UTF-8 character, inside a quoted
+    (multi-line) message, or before its line end; that line alone is dropped and reported."""
+    path = _journal(tmp_path)
+    s = parse_study_text(SWEEP, "s.yaml")
+    cols, kinds = result_columns(s)
+    full = path.read_bytes()
+    for tail in ("bbbbbbbbbbbb,invalid,\"robots[0].mass: must be é".encode()[:-1],  # mid-character
+                 b'bbbbbbbbbbbb,invalid,"two\r\nlines',  # an open quote
+                 full.splitlines(keepends=True)[1].rstrip(b"\r\n").replace(b"aaaa", b"bbbb", 3)):  # no line end
+        path.write_bytes(full + tail)
+        store = ResultsStore(tmp_path, cols, kinds)
+        assert list(store.load()) == ["aaaaaaaaaaaa"] and store.cut_line[0] == 3, tail
+    path.write_bytes(full)
+    store = ResultsStore(tmp_path, cols, kinds)
+    assert list(store.load()) == ["aaaaaaaaaaaa"] and store.cut_line is None
 
 
 OPT = textwrap.dedent("""

@@ -1,19 +1,24 @@
-"""Meshcat visualisation: geometry helpers, the overlay wiring, replay.html, and a real headless Chromium.
+"""Meshcat visualisation: geometry helpers, the overlay wiring, replay.html, a real headless Chromium,
+and the Meshcat server listening on loopback only.
 
 Independent references: circle/torus geometry and the textbook Helmholtz (separation R) and Maxwell
 (separation sqrt(3) R) spacings; the MagneticWrench output evaluated in the same context (the arrow
 must point along it); the recorded replay decoded from its own HTML (base64 msgpack commands); pixel
-statistics of a Chromium screenshot compared with an empty Meshcat page rendered the same way.
+statistics of a Chromium screenshot compared with an empty Meshcat page rendered the same way; the
+process's listening TCP sockets as the kernel lists them (psutil, and /proc/net/tcp{,6}).
 """
 from __future__ import annotations
 
 import base64
+import ipaddress
+import os
 import re
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.geometry import Box, Meshcat
+from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
@@ -29,6 +34,9 @@ from magdrake.systems.visualization import (
     coil_loops,
     find_chromium,
     grid_points,
+    is_loopback_host,
+    meshcat_drawn,
+    open_meshcat,
     sample_trajectory,
     torus_mesh,
 )
@@ -36,7 +44,7 @@ from magdrake.systems.visualization import (
 
 @pytest.fixture(scope="module")
 def meshcat():
-    return Meshcat()
+    return open_meshcat()  # loopback only
 
 
 # ---------------------------------------------------------------------------------------------
@@ -295,19 +303,113 @@ def _scene_stats(img: np.ndarray) -> dict:
     return {"std": float(c.mean(axis=2).std()), "saturated": float(np.mean(sat > 0.25))}
 
 
-@pytest.mark.skipif(find_chromium() is None,
-                    reason="Chromium not installed (/usr/bin/chromium absent): apt-get install -y chromium")
-def test_replay_renders_in_headless_chromium(replay_run, tmp_path):
+# A browser run waits for a condition, never for a fixed time: this limit only stops a browser that
+# hangs, so it is generous (a loaded 2-core machine may take minutes to start Chromium, parse the
+# 3 MB page and draw it with software WebGL).
+BROWSER_TIMEOUT = 600.0
+needs_chromium = pytest.mark.skipif(find_chromium() is None,
+                                    reason="Chromium not installed (/usr/bin/chromium absent): apt-get install -y chromium")
+# What the case III replay must show before its screenshot is taken: the capsule, both arms, the
+# desired path and the force arrow (geometry loaded in the viewer's scene tree), and the animation.
+REPLAY_PATHS = ("/drake/illustration/capsule", "/drake/illustration/arm_left", "/drake/illustration/arm_right",
+                "/magdrake/path/capsule", "/magdrake/force/capsule")
+
+
+@pytest.fixture(scope="module")
+def empty_page(tmp_path_factory):
+    """An empty Meshcat page (background, grid and axes only) as StaticHtml writes it."""
+    path = tmp_path_factory.mktemp("empty") / "empty.html"
+    path.write_text(open_meshcat().StaticHtml())
+    return path
+
+
+@needs_chromium
+def test_replay_renders_in_headless_chromium(replay_run, empty_page, tmp_path):
+    t0 = time.monotonic()
     png = viz.screenshot_html((replay_run / "replay.html").resolve().as_uri(), tmp_path / "replay.png",
-                              budget_ms=1000)  # < the 1.5 s animation (see screenshot_html)
-    print(f"screenshot: {png}")
-    # Control: an empty Meshcat page (background, grid and axes only) rendered the same way.
-    empty = Meshcat()
-    (tmp_path / "empty.html").write_text(empty.StaticHtml())
-    png0 = viz.screenshot_html((tmp_path / "empty.html").as_uri(), tmp_path / "empty.png", budget_ms=1000)
+                              wait_for=meshcat_drawn(REPLAY_PATHS, animation=True), timeout=BROWSER_TIMEOUT)
+    t1 = time.monotonic()
+    # Control: the empty Meshcat page rendered the same way.
+    png0 = viz.screenshot_html(empty_page.as_uri(), tmp_path / "empty.png", wait_for=meshcat_drawn(),
+                               timeout=BROWSER_TIMEOUT)
+    print(f"screenshot: {png} ({t1 - t0:.1f} s), empty page ({time.monotonic() - t1:.1f} s)")
     img, img0 = _load_rgb(png), _load_rgb(png0)
-    assert img.shape == (800, 1280, 3)
+    assert img.shape == (800, 1280, 3) and img0.shape == img.shape
     s, s0 = _scene_stats(img), _scene_stats(img0)
     # The robots, arms and magnets are coloured; the empty page is grey apart from thin axis lines.
     assert s["saturated"] > 0.02 > 5 * s0["saturated"], (s, s0)
     assert np.mean(np.abs(img - img0).max(axis=2) > 0.1) > 0.03
+
+
+@needs_chromium
+def test_screenshot_html_names_the_condition_not_met(empty_page, tmp_path):
+    # The page loads under the generous overall limit; the condition, which cannot hold, is given 2 s.
+    with pytest.raises(RuntimeError, match=r"wait_for condition was not met.*last answer: no geometry in the "
+                                           r"Meshcat scene tree at /magdrake/not_there"):
+        viz.screenshot_html(empty_page.as_uri(), tmp_path / "never.png", wait_for=meshcat_drawn(["/magdrake/not_there"]),
+                            timeout=BROWSER_TIMEOUT, wait_timeout=2.0)
+    assert not (tmp_path / "never.png").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# Meshcat listens on loopback
+# ---------------------------------------------------------------------------------------------
+def _proc_listening(port: int) -> set[str]:
+    """Addresses this process listens on at TCP ``port``, from /proc/net/tcp{,6} and its socket inodes."""
+    inodes = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            link = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    out = set()
+    for table, size in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 16)):
+        if not os.path.exists(table):
+            continue
+        for line in open(table).read().splitlines()[1:]:
+            f = line.split()
+            addr, hexport = f[1].split(":")
+            if f[3] != "0A" or int(hexport, 16) != port or f[9] not in inodes:  # 0A: LISTEN
+                continue
+            raw = bytes.fromhex(addr)  # 32-bit words in host (little-endian) order
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            out.add(str(ipaddress.ip_address(raw)))
+    return out
+
+
+def _listening(port: int) -> set[str]:
+    """Addresses this process listens on at TCP ``port`` (psutil; /proc must agree where it exists)."""
+    import psutil
+
+    found = {c.laddr.ip for c in psutil.Process().net_connections(kind="tcp")
+             if c.status == psutil.CONN_LISTEN and c.laddr.port == port}
+    if os.path.exists("/proc/net/tcp"):
+        assert _proc_listening(port) == found
+    return found
+
+
+def test_is_loopback_host():
+    for h in ("127.0.0.1", "127.1.2.3", "::1", "[::1]", "localhost", "LOCALHOST"):
+        assert is_loopback_host(h), h
+    for h in ("0.0.0.0", "*", "", "::", "192.168.1.10", "example.org", "10.0.0.1"):
+        assert not is_loopback_host(h), h
+
+
+def test_open_meshcat_listens_on_loopback_only(capsys):
+    m = open_meshcat()
+    addrs = _listening(m.port())
+    assert addrs and all(ipaddress.ip_address(a).is_loopback for a in addrs), addrs
+    assert "127.0.0.1" in m.web_url()
+    assert "warning" not in capsys.readouterr().err
+    # Inverse check: on every interface the same test sees it (and a warning is printed).
+    wide = open_meshcat("0.0.0.0", port=0)
+    try:
+        addrs = _listening(wide.port())
+        assert addrs == {"0.0.0.0"}
+        assert not all(ipaddress.ip_address(a).is_loopback for a in addrs)
+        err = capsys.readouterr().err
+        assert "warning" in err and "reachable from the network" in err and str(wide.port()) in err
+    finally:
+        del wide  # closes the server

@@ -43,11 +43,31 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .scenario_io import load_scenario
+    """Load and validate the scenario, then build its diagram without a results folder, set the
+    initial conditions and evaluate the initial state once (no simulation): a scenario that
+    passes ``check`` builds in ``run``.  Build errors exit 2 naming the field."""
+    from .builder import BuildError, check_build
+    from .scenario_io import _short, load_scenario
 
     s = load_scenario(args.scenario, _overrides(args))
-    print(f"{args.scenario}: ok ({len(s.robots)} robot(s), {len(s.actuators)} actuator(s), "
+    label = _short(args.scenario, 300)
+    rc = s.rod_control
+    meshcat = None
+    if s.outputs.meshcat or s.outputs.replay or (rc.kind == "teleoperation" and rc.input == "keyboard"):
+        try:  # as 'run' does (a keyboard-driven rod needs one to build; run it with --meshcat)
+            from pydrake.geometry import Meshcat
+
+            meshcat = Meshcat()
+        except RuntimeError as exc:
+            raise BuildError(f"{label}: cannot start Meshcat for the check: {exc}") from None
+    try:
+        info = check_build(s, meshcat=meshcat)
+    except BuildError as exc:
+        raise BuildError(f"{label}: cannot be built: {exc}") from None
+    print(f"{label}: ok ({len(s.robots)} robot(s), {len(s.actuators)} actuator(s), "
           f"{s.simulation.duration} s at time step {s.simulation.time_step} s)")
+    print(f"  diagram built and initial state evaluated in {info['build_time_s']:.2f} s: {info['systems']} systems, "
+          f"{info['positions']} plant positions")
     env = s.environment
     if env.anatomy not in ("none", "floor"):
         import numpy as np
@@ -70,22 +90,29 @@ def _cmd_check(args) -> int:
     return 0
 
 
-def _progress_printer(quiet: bool):
+def _progress_bar(quiet: bool):
+    """A tqdm bar on stderr (a terminal only): simulated time of the duration, RTF (simulated
+    seconds per wall-clock second of the loop: tqdm's rate) and the time left.  Returns
+    ``(callback(t, duration, wall), close())`` or ``(None, None)``."""
     if quiet or not sys.stderr.isatty():
-        return None
-    start = time.perf_counter()
+        return None, None
+    from tqdm import tqdm
+
+    state: dict = {}
 
     def show(t, duration, wall):
-        rtf = t / wall if wall > 0 else 0.0
-        eta = (duration - t) / rtf if rtf > 0 else float("inf")
-        frac = t / duration
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {t:7.2f}/{duration:.2f} s  rt x{rtf:5.2f}  eta {eta:6.1f} s")
-        sys.stderr.flush()
-        if t >= duration:
-            sys.stderr.write("\n")
+        bar = state.get("bar")
+        if bar is None:
+            bar = state["bar"] = tqdm(total=duration, unit="s", file=sys.stderr, leave=True,
+                                      bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated "
+                                                 "[{elapsed}<{remaining}, RTF x{rate:.2f}]")
+        bar.update(max(0.0, t - bar.n))
 
-    return show
+    def close():
+        if "bar" in state:
+            state["bar"].close()
+
+    return show, close
 
 
 def _cmd_run(args) -> int:
@@ -94,6 +121,8 @@ def _cmd_run(args) -> int:
     from .scenario_io import load_scenario
 
     name = args.scenario or DEFAULT_SCENARIO
+    say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, **k, flush=True))
+    say(f"magdrake run {name}: loading the scenario")
     run_sets = [f"simulation.realtime_rate={args.realtime}"] if args.realtime is not None else []
     run_sets += ["outputs.replay=true"] if args.replay else []
     s = load_scenario(name, _overrides(args) + run_sets)
@@ -107,11 +136,22 @@ def _cmd_run(args) -> int:
         meshcat = open_meshcat(host=args.host)
         if args.meshcat or s.outputs.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=_progress_printer(args.quiet))
+    say(f"{s.name}: building the diagram ({s.simulation.duration:g} s to simulate; results in {out})")
+    progress, close = _progress_bar(args.quiet)
+    try:
+        m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=progress,
+                         stage=None if args.quiet else (lambda text: say(f"  {text}")))
+    finally:
+        if close is not None:
+            close()
     if not args.quiet:
         rtf = m.get("realtime_factor")
-        print(f"{s.name}: status {m['status']}, simulated {m['sim_time_s']:.3f} s in {m['wall_time_s']:.2f} s"
-              + (f" (x{rtf:.2f} real time)" if rtf else ""))
+        build = m.get("build_time_s")
+        loop = m.get("simulate_wall_time_s")
+        print(f"{s.name}: status {m['status']}, simulated {m['sim_time_s']:.3f} s"
+              + (f" in {loop:.2f} s of simulation loop (x{rtf:.2f} real time)" if loop and rtf else "")
+              + (f", after {build:.2f} s of build" if build is not None else "")
+              + f"; {m['wall_time_s']:.2f} s in all")
         for robot, r in m.get("robots", {}).items():
             if "position_rms_m" in r:
                 print(f"  {robot}: position RMS {1e3 * r['position_rms_m']:.3f} mm, "

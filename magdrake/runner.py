@@ -190,13 +190,15 @@ def write_json(path: Path, obj) -> None:
 
 
 def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: bool = True,
-                 progress=None) -> dict:
+                 progress=None, stage=None) -> dict:
     """Simulate ``scenario``, writing the results folder; returns the metrics dict.
 
     ``out_dir`` is created if needed (see :func:`magdrake.results_folder.prepare_results_folder`
     for the command line's refusal of a used folder).  In the main thread, SIGINT and SIGTERM
     end the run cleanly with status "interrupted" and ``metrics["signal"]`` set (see
     :func:`_signals_recorded`); the caller maps it to an exit code with :data:`SIGNAL_EXIT_CODES`.
+    ``progress(t, duration, wall)`` is called between chunks of the loop; ``stage(text)`` with a
+    line for each stage of the build and its time.
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
@@ -215,6 +217,10 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             # Written once the signal handlers are in place: from then on a signal leaves metrics.json.
             (out_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario))
             sim = build_simulation(scenario, out_dir, meshcat=meshcat)
+            if stage is not None:
+                n_sys = len(sim.diagram.GetSystems())
+                stage(f"diagram built in {time.perf_counter() - wall0:.2f} s ({n_sys} systems, "
+                      f"{sim.plant.num_positions()} plant positions)")
             simulator = Simulator(sim.diagram)
             ApplySimulatorConfig(SimulatorConfig(target_realtime_rate=scenario.simulation.realtime_rate,
                                                  publish_every_time_step=False), simulator)
@@ -224,6 +230,8 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             simulator.set_monitor(_finite_monitor(sim, root, state))
             simulator.Initialize()
             metrics["build_time_s"] = time.perf_counter() - wall0
+            if stage is not None:
+                stage(f"initialised in {metrics['build_time_s']:.2f} s; simulating")
             state["defer"] = True
             if "signal" in state:  # arrived between the build and the loop
                 raise RunInterrupted(state["signal"])

@@ -73,13 +73,33 @@ def test_run_writes_results(scenario_file, tmp_path):
     assert "duration: 0.2" in resolved and "!CapsuleRobot" in resolved
 
 
-def test_diverging_run_stops_cleanly_and_keeps_data(scenario_file, tmp_path):
-    out = tmp_path / "div"
-    r = magdrake("run", str(scenario_file), "--out", str(out), "--set", "actuators[0].moment=[1e30, 0, 0]")
+def test_a_flung_capsule_stops_cleanly_and_keeps_data(scenario_file, tmp_path):
+    """A 1e5 A m^2 magnet 2 cm away flings the capsule out of the workspace: exit 1, data kept."""
+    out = tmp_path / "fling"
+    r = magdrake("run", str(scenario_file), "--out", str(out), "--set", "actuators[0].moment=[1e5, 0, 0]",
+                 "--set", "actuators[0].position=[0.02, 0, 0]")
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
     m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "left_workspace" and "robot 'cap'" in m["message"]
+    assert m["sim_time_s"] < 0.3
+    df = pd.read_csv(out / "timeseries.csv")
+    assert len(df) >= 1 and df["time_s"].iloc[0] == 0.0
+
+
+def test_diverging_run_stops_cleanly_and_keeps_data(scenario_file, tmp_path):
+    """A moment of 1e30 A m^2 (refused by the loader, set here through the Python API) makes the
+    state non-finite: status "diverged", the time series kept."""
+    from magdrake.runner import run_scenario
+    from magdrake.scenario_io import load_scenario
+
+    s = load_scenario(str(scenario_file))
+    s.actuators[0].moment = [1e30, 0.0, 0.0]
+    s.simulation.workspace_radius = 1e300  # else it ends as "left_workspace" first
+    out = tmp_path / "div"
+    m = run_scenario(s, out)
     assert m["status"] == "diverged" and m["message"]
     assert m["sim_time_s"] < 0.3
+    assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"
     df = pd.read_csv(out / "timeseries.csv")
     assert len(df) >= 1 and df["time_s"].iloc[0] == 0.0

@@ -238,7 +238,11 @@ def test_validation1_in_the_phantom_stays_in_the_channels_and_reaches_an_outlet(
 
 
 def test_a_rod_that_blows_up_is_reported_as_diverged_with_time_and_cause(tmp_path):
-    s = load_scenario("validation1_phantom", ["simulation.duration=1.0", "robots[0].tip_magnet_moment=1.0e25"])
+    # 1e25 A m^2 is refused by the loader's plausibility check; set through the Python API, it
+    # makes the rod blow up, and the runner must report that as a divergence.
+    s = load_scenario("validation1_phantom", ["simulation.duration=1.0"])
+    s.robots[0].tip_magnet_moment = 1.0e25
+    s.simulation.workspace_radius = 1e300  # else it may end as "left_workspace" first
     m = run_scenario(s, tmp_path / "run")
     assert m["status"] == "diverged", m["message"]
     assert " at t = " in m["message"] and m["sim_time_s"] < 1.0

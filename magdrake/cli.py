@@ -188,7 +188,24 @@ def _cmd_anatomy(args) -> int:
     if args.anatomy_command == "centerline":
         from .models.anatomy.centerline_extraction import centerline_file
 
-        graph = centerline_file(args.file, args.out, scale=args.scale, unit=args.unit)
+        out_dir = Path(args.out).resolve().parent
+        if not out_dir.is_dir():  # refuse before a long extraction, not after it
+            raise ValueError(f"--out {args.out}: folder {out_dir} does not exist")
+        src = Path(args.file)
+        # stage lines (with times) on stderr for large meshes (>= 10 MB: about 200 000 binary
+        # STL triangles), or always with --progress
+        show = args.progress or (src.is_file() and src.stat().st_size >= 10_000_000)
+
+        def progress(stage, seconds, detail):
+            if show:
+                print(f"centerline: {stage} {seconds:.1f} s ({detail})", file=sys.stderr, flush=True)
+
+        try:
+            graph = centerline_file(src, args.out, scale=args.scale, unit=args.unit,
+                                    voxel_size=args.voxel_size, progress=progress)
+        except MemoryError:
+            raise ValueError(f"{src}: ran out of memory voxelising the lumen; pass a larger "
+                             "--voxel-size (metres)") from None
         print(graph.summary() if hasattr(graph, "summary") else f"wrote {args.out}")
         print(f"centerline written to {args.out} (x_m, y_m, z_m, radius_m, branch_id)")
         return 0
@@ -279,6 +296,10 @@ def make_parser() -> argparse.ArgumentParser:
     ac.add_argument("--scale", type=float, default=1.0, help="multiplies coordinates (after --unit)")
     ac.add_argument("--unit", choices=["m", "cm", "mm"], help="length unit of the file")
     ac.add_argument("--out", required=True, help="CSV to write (x_m, y_m, z_m, radius_m, branch_id)")
+    ac.add_argument("--voxel-size", type=float, metavar="M",
+                    help="voxel edge in metres (default: 1/8 of the estimated smallest lumen diameter)")
+    ac.add_argument("--progress", action="store_true",
+                    help="print each stage and its time to stderr (automatic for files >= 10 MB)")
     ag = asub.add_parser("generate", help="regenerate a procedural anatomy (or 'all')")
     ag.add_argument("name")
     ag.add_argument("--out", required=True, help="folder to write the files to")

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 import filecmp
+import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -129,14 +131,19 @@ def signed_volume(V, F):
     return np.einsum("ij,ij->i", np.cross(t[:, 0], t[:, 1]), t[:, 2]).sum() / 6.0
 
 
+def _edge_key(e, n):
+    """One int64 per (a, b) index pair (a, b < n): a * n + b."""
+    return e[:, 0].astype(np.int64) * n + e[:, 1]
+
+
 def edge_counts(F):
     e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0, return_counts=True)[1]
+    return np.unique(_edge_key(e, int(F.max()) + 1), return_counts=True)[1]
 
 
 def directed_edges_unique(F):
     d = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    return len(np.unique(d, axis=0)) == len(d)
+    return len(np.unique(_edge_key(d, int(F.max()) + 1))) == len(d)
 
 
 # ----------------------------------------------------------------------------- files
@@ -421,12 +428,387 @@ def test_generation_is_deterministic(tmp_path, name):
     assert np.all(edge_counts(a.wall_faces) == 2)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", NAMES)
+# ----------------------------------------------------------------------------- regeneration vs committed
+# Regeneration on another CPU / numpy / BLAS build gives the same anatomy with a different
+# triangulation (face order, flipped diagonals, a few remeshing decisions), so the files are
+# compared geometrically, never byte for byte. ``compare_anatomy_files`` reads both sets of
+# files with the small independent readers below and returns the list of discrepancies (empty
+# when they describe the same anatomy) and the measured figures.
+#
+# Tolerances are derived from the committed mesh's mean edge length e (and the longest edge L),
+# per surface file:
+#
+# * Hausdorff distance (sampled: all vertices plus one uniform random point per face,
+#   exact point-to-triangle distance): both files interpolate the same target surface S (the
+#   remesher projects its vertices onto the same marching-cubes surface; the phantom's vertices
+#   are the same lattice and outline points), with edges <= L. A triangle of circumradius
+#   R <= L / sqrt(3) on a surface of curvature radius rho deviates from it by at most
+#   R^2 / (2 rho) <= L^2 / (6 rho), so the two meshes are within L^2 / (3 rho) of each other.
+#   The smallest curvature radius of the four anatomies is about 1.4 e (bronchial segmental
+#   radius 2.25 mm / e = 1.6 mm; aortic carotid 4 mm / 2.3 mm; stomach pylorus 8 mm / 4 mm;
+#   phantom channel half-width 2 mm / 0.8 mm) and L <= 4/3 e (the remesher splits longer edges),
+#   giving (16/9) e^2 / (3 x 1.4 e) = 0.42 e. The extruded outer wall moves with the smoothed
+#   normal field, which adds a little: the tolerance is HAUSDORFF_TOL_E = 0.5 e.
+# * Enclosed volume (wall: closed; lumen: each opening capped by a fan to its centroid): a
+#   triangulation change moves the surface locally by at most the Hausdorff bound, but its
+#   signed volume change is a sum of positive and negative chord deviations over the whole
+#   surface; the systematic part (chord sagitta L^2 / (8 rho) times the area A) is the same
+#   for both builds. Allowed: |dV| <= VOLUME_TOL_E x e x A, with VOLUME_TOL_E = 0.01 (1 % of
+#   the edge length times the area: a uniform offset of 0.01 e).
+# * Openings (boundary loops): same count; each committed loop has a regenerated one whose
+#   edge-length-weighted centroid is within CENTROID_TOL_E = 0.1 e and whose mean radius
+#   differs by at most RADIUS_TOL_E = 0.1 e. The loops lie in the opening planes (their vertices
+#   are snapped onto them) on the same cut curve, so they differ only by where the vertices
+#   fall along that curve: O(L^2 / (8 r)) radially (< 0.1 e for r >= 2 e), and the centroid
+#   of a closed curve sampled every L is exact to the same order.
+# * Topology: components, boundary loop count, Euler characteristic and genus equal; a closed
+#   surface stays closed, manifold and consistently oriented.
+# * Tets: count within TET_COUNT_REL = 2 % (the count is 3 x layers x the lumen face count,
+#   which the remesher's local decisions change by a fraction of a per cent), all volumes
+#   positive, total volume as for the wall (VOLUME_TOL_E x e x boundary area), and the tet
+#   boundary surface compared like a wall surface.
+# * Centerline CSV (computed from the parameters only; the builds differ only in where the
+#   resampling points fall on the same curve): same branch ids, per branch a Hausdorff distance
+#   between the polylines and a radius difference (at the nearest point) of at most
+#   CENTERLINE_TOL_E = 0.05 e.
+# * Meta JSON: same structure, strings, booleans and None; integers equal except counts that
+#   depend on the meshing or resampling (see META_INT_BANDS); floats (computed from the
+#   parameters, written with 9 significant digits) within 1e-8 relative (the last digit) plus
+#   META_FLOAT_ABS_E x e = 1e-4 e absolute (a coordinate that is zero can come out as +-1e-17),
+#   unless measured on the meshes (META_FLOAT_REL).
+HAUSDORFF_TOL_E = 0.5
+VOLUME_TOL_E = 0.01
+CENTROID_TOL_E = 0.1
+RADIUS_TOL_E = 0.1
+TET_COUNT_REL = 0.02
+CENTERLINE_TOL_E = 0.05
+META_FLOAT_ABS_E = 1e-4
+META_FLOAT_REL_DIGITS = 1e-8  # the 9th significant digit can round either way
+# relative tolerances for meta numbers that are measured on the meshes, not computed from the
+# parameters (same reasoning as the volume and tet-count bands above)
+META_FLOAT_REL = {
+    "lumen_volume_m3": 0.01,  # closed lumen volume before cutting: VOLUME_TOL_E-style band
+    "min_tet_volume_m3": 0.5,  # smallest tet: set by one element, so only its magnitude is kept
+    "conforming_fraction_2d": 0.01,
+}
+META_INT_BANDS = {
+    "n_points": (0.0, 1),  # resampling: ceil(length / ds) can round either way
+    "parent_index": (0.0, 1),  # index of the same parent point, +-1 with n_points
+    "marching_cubes_faces": (0.005, 0),  # relative band: sign flips of near-zero samples
+}
+
+
+def read_stl(path):
+    """Binary STL -> (V, F), coincident corners merged (float32 values compared exactly)."""
+    import struct
+
+    data = Path(path).read_bytes()
+    (n,) = struct.unpack("<I", data[80:84])
+    if len(data) != 84 + 50 * n:
+        raise ValueError(f"{path}: not a binary STL of {n} triangles")
+    rec = np.frombuffer(data[84:], dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
+    corners = rec["v"].reshape(-1, 3).astype(float)
+    V, inv = np.unique(corners, axis=0, return_inverse=True)
+    return V, inv.reshape(-1, 3).astype(np.int64)
+
+
+def read_obj(path):
+    v, f = [], []
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("v "):
+                v.append(line.split()[1:4])
+            elif line.startswith("f "):
+                f.append([s.split("/")[0] for s in line.split()[1:4]])
+    return np.array(v, float).reshape(-1, 3), np.array(f, np.int64).reshape(-1, 3) - 1
+
+
+def read_vtk_tets(path):
+    lines = Path(path).read_text().split("\n")
+    i = next(k for k, s in enumerate(lines) if s.startswith("POINTS"))
+    n = int(lines[i].split()[1])
+    pts = np.array(" ".join(lines[i + 1: i + 1 + n]).split(), float).reshape(-1, 3)
+    j = next(k for k, s in enumerate(lines) if s.startswith("CELLS"))
+    m = int(lines[j].split()[1])
+    cells = np.array(" ".join(lines[j + 1: j + 1 + m]).split(), np.int64).reshape(-1, 5)
+    assert np.all(cells[:, 0] == 4), path
+    return pts, cells[:, 1:]
+
+
+def _tet_volumes(V, T):
+    d = V[T]
+    return np.einsum("ij,ij->i", np.cross(d[:, 1] - d[:, 0], d[:, 2] - d[:, 0]), d[:, 3] - d[:, 0]) / 6
+
+
+def _tet_boundary(T):
+    """Faces used by one tet, outward for positive tets ((1,2,3), (0,3,2), (0,1,3), (0,2,1))."""
+    faces = T[:, [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]]].reshape(-1, 3)
+    srt = np.sort(faces, axis=1).astype(np.int64)
+    n = int(T.max()) + 1
+    _, inv, cnt = np.unique((srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2], return_inverse=True, return_counts=True)
+    return faces[cnt[inv] == 1]
+
+
+def _loop_stats(V, F):
+    """Boundary loops -> list of (length-weighted centroid, mean radius), and the cap faces that
+    close each loop with a fan to its centroid (continuing the orientation)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    d = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    _, inv, cnt = np.unique(_edge_key(np.sort(d, axis=1), len(V)), return_inverse=True, return_counts=True)
+    bd = d[cnt[inv] == 1]  # directed boundary edges
+    if len(bd) == 0:
+        return [], np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    n = len(V)
+    g = coo_matrix((np.ones(len(bd)), (bd[:, 0], bd[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    loops, cap_v, cap_f = [], [], []
+    for c in np.unique(lab[bd[:, 0]]):
+        e = bd[lab[bd[:, 0]] == c]
+        mid = 0.5 * (V[e[:, 0]] + V[e[:, 1]])
+        ln = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
+        ctr = (mid * ln[:, None]).sum(0) / ln.sum()
+        rad = float((np.linalg.norm(mid - ctr, axis=1) * ln).sum() / ln.sum())
+        loops.append((ctr, rad))
+        cap_f.append(np.column_stack([e[:, 1], e[:, 0], np.full(len(e), n + len(cap_v))]))
+        cap_v.append(ctr)
+    return loops, np.array(cap_v), np.vstack(cap_f)
+
+
+def surface_stats(V, F):
+    """Topology, size and volume of a triangle surface (independent of the code under test)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tri = V[F]
+    el = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)
+    counts = edge_counts(F)
+    used = np.unique(F)
+    n = len(V)
+    rows, cols = np.concatenate([F[:, 0], F[:, 1]]), np.concatenate([F[:, 1], F[:, 2]])
+    _, lab = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)), directed=False)
+    comps = len(np.unique(lab[used]))
+    loops, cv, cf = _loop_stats(V, F)
+    chi = len(used) - len(counts) + len(F)
+    g2 = 2 * comps - len(loops) - chi
+    closed_v = np.vstack([V, cv]) if len(cv) else V
+    closed_f = np.vstack([F, cf]) if len(cf) else F
+    return {
+        "mean_edge": float(el.mean()),
+        "max_edge": float(el.max()),
+        "area": float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()),
+        "components": comps,
+        "loops": loops,
+        "euler": int(chi),
+        "genus": g2 / 2,
+        "manifold": bool(counts.max() <= 2),
+        "oriented": directed_edges_unique(F),
+        "closed": bool(np.all(counts == 2)),
+        "volume": signed_volume(closed_v, closed_f),  # openings capped
+    }
+
+
+def _exact_point_triangle_distance(p, tri, ctree, V, rmax):
+    """Exact distance from one point to the triangles ``tri``: every triangle whose centroid
+    is within d_v + rmax (d_v = distance to the nearest vertex, an upper bound of the answer;
+    rmax = the largest centroid-to-corner distance)."""
+    dv = np.linalg.norm(V - p, axis=1).min()
+    t = tri[np.asarray(ctree.query_ball_point(p, dv + rmax + 1e-12), np.int64)]
+    q = _closest_on_triangles(np.broadcast_to(p, (len(t), 3)), t[:, 0], t[:, 1], t[:, 2])
+    return float(np.linalg.norm(q - p, axis=1).min())
+
+
+def directed_hausdorff(points, V, F, k=6):
+    """max over ``points`` of the exact distance to the triangle mesh (V, F).
+
+    The k triangles with the nearest centroids give an upper bound u(p) of each distance;
+    the points are then redone exactly in decreasing order of u until the exact maximum found
+    is at least the next bound (so usually only a handful are redone).
+    """
+    tri = V[F]
+    cen = tri.mean(axis=1)
+    rmax = float(np.linalg.norm(tri - cen[:, None], axis=2).max())
+    ctree = cKDTree(cen)
+    k = min(k, len(F))
+    _, jk = ctree.query(points, k=k)
+    jk = jk.reshape(len(points), k)
+    ip = np.repeat(np.arange(len(points)), k)
+    t = tri[jk.ravel()]
+    upper = np.linalg.norm(_closest_on_triangles(points[ip], t[:, 0], t[:, 1], t[:, 2]) - points[ip],
+                           axis=1).reshape(-1, k).min(axis=1)
+    best = 0.0
+    for i in np.argsort(-upper):
+        if upper[i] <= best:
+            break
+        best = max(best, _exact_point_triangle_distance(points[i], tri, ctree, V, rmax))
+    return best
+
+
+def _surface_samples(V, F, per_face=1, seed=0):
+    rng = np.random.default_rng(seed)
+    tri = V[np.repeat(F, per_face, axis=0)]
+    u, v = rng.random((2, len(tri)))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    pts = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+    return np.vstack([V[np.unique(F)], pts])
+
+
+def hausdorff(Va, Fa, Vb, Fb):
+    """Symmetric Hausdorff distance between two triangle surfaces (sampled on both)."""
+    return max(directed_hausdorff(_surface_samples(Va, Fa), Vb, Fb),
+               directed_hausdorff(_surface_samples(Vb, Fb), Va, Fa))
+
+
+def _compare_surfaces(label, ref, new, problems, figures):
+    """Compare two surfaces (V, F) with tolerances from the reference's edge lengths."""
+    Va, Fa = ref
+    Vb, Fb = new
+    sa, sb = surface_stats(Va, Fa), surface_stats(Vb, Fb)
+    e = sa["mean_edge"]
+    fig = figures.setdefault(label, {})
+    fig["mean_edge_m"] = e
+    for k in ("components", "euler", "genus", "closed", "manifold", "oriented"):
+        if sa[k] != sb[k]:
+            problems.append(f"{label}: {k} {sb[k]} != committed {sa[k]}")
+    if len(sa["loops"]) != len(sb["loops"]):
+        problems.append(f"{label}: {len(sb['loops'])} openings != committed {len(sa['loops'])}")
+    elif sa["loops"]:
+        cb = np.array([c for c, _ in sb["loops"]])
+        worst_c = worst_r = 0.0
+        for c, r in sa["loops"]:
+            k = int(np.argmin(np.linalg.norm(cb - c, axis=1)))
+            worst_c = max(worst_c, float(np.linalg.norm(cb[k] - c)))
+            worst_r = max(worst_r, abs(sb["loops"][k][1] - r))
+        fig["opening_centroid_max_e"] = worst_c / e
+        fig["opening_radius_max_e"] = worst_r / e
+        if worst_c > CENTROID_TOL_E * e:
+            problems.append(f"{label}: opening centroid moved {worst_c:.3g} m > {CENTROID_TOL_E} e = {CENTROID_TOL_E * e:.3g} m")
+        if worst_r > RADIUS_TOL_E * e:
+            problems.append(f"{label}: opening radius changed {worst_r:.3g} m > {RADIUS_TOL_E} e = {RADIUS_TOL_E * e:.3g} m")
+    dv = abs(sb["volume"] - sa["volume"])
+    fig["volume_rel"] = dv / abs(sa["volume"])
+    fig["volume_diff_over_eA"] = dv / (e * sa["area"])
+    if dv > VOLUME_TOL_E * e * sa["area"]:
+        problems.append(f"{label}: volume {sb['volume']:.6g} m^3 vs committed {sa['volume']:.6g} m^3 "
+                        f"(|dV| {dv:.3g} > {VOLUME_TOL_E} e A = {VOLUME_TOL_E * e * sa['area']:.3g})")
+    h = hausdorff(Va, Fa, Vb, Fb)
+    fig["hausdorff_m"] = h
+    fig["hausdorff_e"] = h / e
+    fig["faces"] = (len(Fa), len(Fb))
+    if h > HAUSDORFF_TOL_E * e:
+        problems.append(f"{label}: Hausdorff distance {h:.3g} m > {HAUSDORFF_TOL_E} e = {HAUSDORFF_TOL_E * e:.3g} m")
+    return e
+
+
+def _polyline_distance(p, q):
+    """Distance from each point of p to the polyline q, and the parameter-interpolated index."""
+    a, ab = q[:-1], np.diff(q, axis=0)
+    ab2 = np.maximum(np.einsum("sk,sk->s", ab, ab), 1e-30)
+    t = np.clip(np.einsum("psk,sk->ps", p[:, None] - a[None], ab) / ab2, 0, 1)
+    d = np.linalg.norm(p[:, None] - (a[None] + t[..., None] * ab[None]), axis=2)
+    k = d.argmin(1)
+    return d[np.arange(len(p)), k], k, t[np.arange(len(p)), k]
+
+
+def _compare_centerlines(ref_csv, new_csv, e, problems, figures):
+    A = np.loadtxt(ref_csv, delimiter=",", skiprows=1).reshape(-1, 5)
+    B = np.loadtxt(new_csv, delimiter=",", skiprows=1).reshape(-1, 5)
+    ids_a, ids_b = np.unique(A[:, 4]), np.unique(B[:, 4])
+    if not np.array_equal(ids_a, ids_b):
+        problems.append(f"centerline: branch ids {ids_b.astype(int).tolist()} != committed {ids_a.astype(int).tolist()}")
+        return
+    hmax = rmax = 0.0
+    for b in ids_a:
+        pa, pb = A[A[:, 4] == b], B[B[:, 4] == b]
+        for p, q in ((pa, pb), (pb, pa)):
+            d, k, t = _polyline_distance(p[:, :3], q[:, :3])
+            r_q = q[k, 3] * (1 - t) + q[np.minimum(k + 1, len(q) - 1), 3] * t
+            hmax = max(hmax, float(d.max()))
+            rmax = max(rmax, float(np.abs(p[:, 3] - r_q).max()))
+    figures["centerline"] = {"hausdorff_e": hmax / e, "radius_max_e": rmax / e, "points": (len(A), len(B))}
+    if hmax > CENTERLINE_TOL_E * e:
+        problems.append(f"centerline: Hausdorff distance {hmax:.3g} m > {CENTERLINE_TOL_E} e = {CENTERLINE_TOL_E * e:.3g} m")
+    if rmax > CENTERLINE_TOL_E * e:
+        problems.append(f"centerline: radius differs by {rmax:.3g} m > {CENTERLINE_TOL_E} e = {CENTERLINE_TOL_E * e:.3g} m")
+
+
+def _compare_json(a, b, path, e, problems):
+    if isinstance(a, dict) and isinstance(b, dict):
+        if list(a) != list(b):
+            problems.append(f"meta {path}: keys {list(b)} != committed {list(a)}")
+            return
+        for k in a:
+            _compare_json(a[k], b[k], f"{path}.{k}", e, problems)
+    elif isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            problems.append(f"meta {path}: {len(b)} entries != committed {len(a)}")
+            return
+        for i, (x, y) in enumerate(zip(a, b)):
+            _compare_json(x, y, f"{path}[{i}]", e, problems)
+    elif isinstance(a, bool) or isinstance(b, bool) or a is None or b is None or isinstance(a, str):
+        if a != b or type(a) is not type(b):
+            problems.append(f"meta {path}: {b!r} != committed {a!r}")
+    elif isinstance(a, int) and isinstance(b, int):
+        key = path.rsplit(".", 1)[-1]
+        rel, absolute = META_INT_BANDS.get(key, (0.0, 0))
+        if abs(a - b) > rel * abs(a) + absolute:
+            problems.append(f"meta {path}: {b} != committed {a} (allowed {rel:g} relative + {absolute})")
+    elif isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        key = path.rsplit(".", 1)[-1]
+        tol = META_FLOAT_REL[key] * abs(a) if key in META_FLOAT_REL else META_FLOAT_REL_DIGITS * abs(a) + META_FLOAT_ABS_E * e
+        if not abs(a - b) <= tol:
+            problems.append(f"meta {path}: {b!r} != committed {a!r} (tolerance {tol:.3g})")
+    else:
+        problems.append(f"meta {path}: {b!r} ({type(b).__name__}) != committed {a!r} ({type(a).__name__})")
+
+
+def compare_anatomy_files(ref_dir, new_dir, name):
+    """Compare anatomy ``name``'s files in ``new_dir`` with those in ``ref_dir`` (see above).
+
+    Returns (problems, figures): a list of one-line discrepancies (empty: same anatomy) and the
+    measured differences (per file; lengths also in units of the mean edge length e).
+    """
+    ref_dir, new_dir = Path(ref_dir), Path(new_dir)
+    problems: list[str] = []
+    figures: dict = {}
+    f = lambda d, s: d / f"{name}{s}"  # noqa: E731
+    e_wall = _compare_surfaces("wall_stl", read_stl(f(ref_dir, "_wall.stl")), read_stl(f(new_dir, "_wall.stl")),
+                               problems, figures)
+    _compare_surfaces("wall_obj", read_obj(f(ref_dir, "_wall.obj")), read_obj(f(new_dir, "_wall.obj")),
+                      problems, figures)
+    e_lumen = _compare_surfaces("lumen_obj", read_obj(f(ref_dir, "_lumen.obj")), read_obj(f(new_dir, "_lumen.obj")),
+                                problems, figures)
+    (Va, Ta), (Vb, Tb) = read_vtk_tets(f(ref_dir, "_tissue.vtk")), read_vtk_tets(f(new_dir, "_tissue.vtk"))
+    vol_a, vol_b = _tet_volumes(Va, Ta), _tet_volumes(Vb, Tb)
+    ba, bb = _tet_boundary(Ta), _tet_boundary(Tb)
+    area_a = surface_stats(Va, ba)["area"]
+    figures["tissue_vtk"] = {"tets": (len(Ta), len(Tb)), "tet_count_rel": abs(len(Tb) - len(Ta)) / len(Ta),
+                             "volume_rel": abs(vol_b.sum() - vol_a.sum()) / vol_a.sum()}
+    if abs(len(Tb) - len(Ta)) > TET_COUNT_REL * len(Ta):
+        problems.append(f"tissue_vtk: {len(Tb)} tets vs committed {len(Ta)} (more than {TET_COUNT_REL:.0%} apart)")
+    if not np.all(vol_b > 0):
+        problems.append(f"tissue_vtk: {int((vol_b <= 0).sum())} tets with non-positive volume")
+    if abs(vol_b.sum() - vol_a.sum()) > VOLUME_TOL_E * e_wall * area_a:
+        problems.append(f"tissue_vtk: total volume {vol_b.sum():.6g} m^3 vs committed {vol_a.sum():.6g} m^3 "
+                        f"(> {VOLUME_TOL_E} e A = {VOLUME_TOL_E * e_wall * area_a:.3g})")
+    _compare_surfaces("tissue_boundary", (Va, ba), (Vb, bb), problems, figures)
+    _compare_centerlines(f(ref_dir, "_centerline.csv"), f(new_dir, "_centerline.csv"), e_lumen, problems, figures)
+    with open(f(ref_dir, "_meta.json")) as fa, open(f(new_dir, "_meta.json")) as fb:
+        _compare_json(json.load(fa), json.load(fb), "", e_lumen, problems)
+    return problems, figures
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=[] if n == "vascular_phantom" else pytest.mark.slow)
+                                  for n in NAMES])
 def test_committed_files_match_regeneration(tmp_path, name):
-    files = P.generate_and_write(name, tmp_path)
-    for k, f in files.items():
-        assert filecmp.cmp(f, ANAT_DIR / f.name, shallow=False), f.name
+    """A regeneration describes the same anatomy as the committed files (geometrically: a
+    different CPU or numpy/BLAS build changes the triangulation, not the anatomy)."""
+    P.generate_and_write(name, tmp_path)
+    problems, figures = compare_anatomy_files(ANAT_DIR, tmp_path, name)
+    assert not problems, "\n".join(problems)
+    assert figures["wall_stl"]["hausdorff_e"] < HAUSDORFF_TOL_E
 
 
 def test_bad_arguments():

@@ -2,34 +2,10 @@
 
 Pipeline (voxel lumen -> medial tree -> graph -> exact-distance refinement):
 
-1. **Lumen.** The lumen is the open region bounded by the lumen-facing surface. Three cases:
-
-   * ``"capped"``: an open surface (boundary loops = vessel ends). Each loop is closed with a fan
-     of triangles around its centroid; the lumen is the inside of the capped surface (ray parity).
-   * ``"inside"``: a closed surface that *is* the lumen boundary (e.g. a capped vessel).
-   * ``"cavity"``: a closed thick wall (inner and outer surface joined by a rim at each open
-     end, e.g. the shared ``arc.stl``). The wall solid W is voxelised (inside by ray parity plus
-     every voxel the surface touches, so thin walls stay leak-tight). The free space F = not W
-     is one connected region: the lumen joins the exterior through the openings, so a flood fill
-     cannot separate them. What separates them is *enclosure*: from a lumen voxel almost every
-     straight ray hits the wall (only rays leaving along the vessel axis escape), while from an
-     exterior voxel a large fraction of directions reaches the grid border. For each free voxel
-     the number of the 26 lattice directions that escape is counted (exact directional sweeps,
-     O(26 N)); the lumen core is the largest 6-connected component of {F, escapes <= 4}, grown
-     within {F, escapes <= 9} (at most about a hemisphere of directions, which holds inside a
-     tube up to its end plane but not outside it). Deep exterior pockets (the concave side of
-     an arch, the crotch between branches) are enclosed too, but the wall separates them from
-     the lumen and they are discarded as separate components. The lumen therefore stops short
-     of each opening by a fraction of its radius.
-
-   ``lumen="auto"`` picks ``capped`` for an open surface, ``inside`` for a closed surface of
-   genus 0 with one component, and ``cavity`` otherwise (genus >= 1 or nested shells). A closed
-   wall of genus 0 with a single opening (a cup) needs ``lumen="cavity"`` explicitly.
-
-2. **Resolution.** The voxel size is 1/8 of the smallest lumen diameter, estimated as the minimum
-   of the opening diameters and of twice the 5th percentile of the shrinking-ball radii (largest
-   empty ball touching a vertex on its lumen side; Ma, Bae & Choi 2012), limited by a voxel
-   budget ``max_voxels`` (then the coarsening is reported in ``info["notes"]``).
+1. **Lumen** and 2. **resolution**: the lumen (``"capped"`` open surface, ``"inside"`` closed
+   lumen surface, or ``"cavity"`` of a closed thick wall) is voxelised at 1/8 of the smallest
+   lumen diameter, or at an explicit ``voxel_size``, within a voxel budget: see
+   :mod:`magdrake.models.anatomy.voxel_lumen`, which also holds the exact mesh distance.
 
 3. **Medial tree.** TEASAR (Sato et al. 2000): from a root at a lumen end, paths of least cost
    (length / D^2, D = voxel distance to the wall, which keeps paths on the distance ridge for
@@ -57,6 +33,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .io import MeshError
+from .voxel_lumen import (
+    LATTICE_DIRECTIONS_26,
+    WallDistance,
+    exact_escape_count,
+    largest_voxel_component,
+    lumen_voxels,
+    mesh_source,
+    mesh_topology,
+    point_mesh_distance,
+)
 
 __all__ = [
     "CenterlineGraph",
@@ -175,394 +163,11 @@ class CenterlineGraph:
         return "\n".join(lines)
 
 
-# ----------------------------------------------------------------------------------------------
-# geometry helpers
-# ----------------------------------------------------------------------------------------------
-def _closest_point_on_triangles(p, a, b, c):
-    """Closest points on triangles (a, b, c) to points p, all (n, 3) (Ericson 2005, 5.1.5)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1 = np.einsum("ij,ij->i", ab, ap)
-    d2 = np.einsum("ij,ij->i", ac, ap)
-    bp = p - b
-    d3 = np.einsum("ij,ij->i", ab, bp)
-    d4 = np.einsum("ij,ij->i", ac, bp)
-    cp = p - c
-    d5 = np.einsum("ij,ij->i", ab, cp)
-    d6 = np.einsum("ij,ij->i", ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = vb / denom
-        w = vc / denom
-        out = a + ab * v[:, None] + ac * w[:, None]  # interior (face region)
-        # edge regions
-        t_ab = d1 / (d1 - d3)
-        t_ac = d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-    m_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-    out = np.where(m_bc[:, None], b + (c - b) * t_bc[:, None], out)
-    m_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    out = np.where(m_ac[:, None], a + ac * t_ac[:, None], out)
-    m_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    out = np.where(m_ab[:, None], a + ab * t_ab[:, None], out)
-    # vertex regions
-    m_c = (d6 >= 0) & (d5 <= d6)
-    out = np.where(m_c[:, None], c, out)
-    m_b = (d3 >= 0) & (d4 <= d3)
-    out = np.where(m_b[:, None], b, out)
-    m_a = (d1 <= 0) & (d2 <= 0)
-    out = np.where(m_a[:, None], a, out)
-    return out
-
-
-def point_mesh_distance(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Exact unsigned distance from each point to a triangle mesh (nearest point on a face).
-
-    Candidate faces are those whose bounding sphere can lie within the distance to the nearest
-    vertex, which is an upper bound; the result is exact.
-    """
-    from scipy.spatial import cKDTree
-
-    pts = np.atleast_2d(np.asarray(points, dtype=float))
-    v = np.asarray(vertices, dtype=float)
-    f = np.asarray(faces, dtype=np.int64)
-    tri = v[f]
-    cen = tri.mean(axis=1)
-    rad = np.linalg.norm(tri - cen[:, None, :], axis=2).max(axis=1)
-    rmax = float(rad.max())
-    upper, _ = cKDTree(v).query(pts)
-    ctree = cKDTree(cen)
-    out = np.empty(len(pts))
-    chunk = 256
-    for s in range(0, len(pts), chunk):
-        sl = slice(s, s + chunk)
-        cands = ctree.query_ball_point(pts[sl], upper[sl] + rmax + 1e-12)
-        lens = np.array([len(c) for c in cands])
-        idx_p = np.repeat(np.arange(s, s + len(lens)), lens)
-        idx_f = np.concatenate([np.asarray(c, dtype=np.int64) for c in cands])
-        q = _closest_point_on_triangles(pts[idx_p], tri[idx_f, 0], tri[idx_f, 1], tri[idx_f, 2])
-        d = np.linalg.norm(pts[idx_p] - q, axis=1)
-        best = np.full(len(lens), np.inf)
-        np.minimum.at(best, idx_p - s, d)
-        out[sl] = best
-    return out
-
-
-def _boundary_loops(faces):
-    from .inspect import boundary_loops
-
-    return boundary_loops(faces)
-
-
-def _mesh_topology(vertices, faces):
-    """(is_closed, n_components, genus or None, loops)."""
-    from .inspect import _edge_face_counts, _n_components
-
-    f = np.asarray(faces, dtype=np.int64)
-    uniq, counts = _edge_face_counts(f)
-    loops = _boundary_loops(f) if np.any(counts == 1) else []
-    closed = not loops and not np.any(counts > 2)
-    comps = _n_components(len(vertices), f)
-    chi = len(np.unique(f)) - len(uniq) + len(f)
-    g2 = 2 * comps - len(loops) - chi
-    genus = g2 // 2 if (g2 >= 0 and g2 % 2 == 0 and not np.any(counts > 2)) else None
-    return closed, comps, genus, loops
-
-
-def _cap_loops(vertices, faces, loops):
-    """Close each boundary loop with a fan of triangles around its centroid."""
-    v = [np.asarray(vertices, dtype=float)]
-    f = [np.asarray(faces, dtype=np.int64)]
-    n = len(v[0])
-    for lp in loops:
-        c = v[0][lp].mean(axis=0)
-        v.append(c[None])
-        nxt = np.roll(lp, -1)
-        f.append(np.column_stack([lp, nxt, np.full(len(lp), n)]))
-        n += 1
-    return np.concatenate(v), np.concatenate(f)
-
-
-# ----------------------------------------------------------------------------------------------
-# voxelisation
-# ----------------------------------------------------------------------------------------------
-@dataclass
-class _Grid:
-    origin: np.ndarray  # centre of voxel (0, 0, 0)
-    pitch: float
-    shape: tuple[int, int, int]
-
-    def centers(self, idx):
-        return self.origin + self.pitch * np.asarray(idx, dtype=float)
-
-
-def _make_grid(bmin, bmax, pitch, pad=3) -> _Grid:
-    # a generic sub-voxel offset keeps voxel centres off mesh vertices and edges
-    origin = bmin - pitch * (pad - 0.5) + pitch * np.array([0.1123, 0.2357, 0.3613])
-    shape = tuple(int(x) for x in np.ceil((bmax - origin) / pitch).astype(int) + pad)
-    return _Grid(origin, float(pitch), shape)
-
-
-def _inside_parity(vertices, faces, grid: _Grid) -> np.ndarray:
-    """Voxel centres inside a closed surface: parity of crossings along +z for each column."""
-    v = (np.asarray(vertices, dtype=float) - grid.origin) / grid.pitch  # grid units
-    tri = v[np.asarray(faces, dtype=np.int64)]
-    nx, ny, nz = grid.shape
-    x, y, z = tri[:, :, 0], tri[:, :, 1], tri[:, :, 2]
-    i0 = np.clip(np.ceil(x.min(1)).astype(int), 0, nx)
-    i1 = np.clip(np.floor(x.max(1)).astype(int), -1, nx - 1)
-    j0 = np.clip(np.ceil(y.min(1)).astype(int), 0, ny)
-    j1 = np.clip(np.floor(y.max(1)).astype(int), -1, ny - 1)
-    ni = np.maximum(i1 - i0 + 1, 0)
-    nj = np.maximum(j1 - j0 + 1, 0)
-    cnt = ni * nj
-    toggles = np.zeros((nx, ny, nz + 1), dtype=np.int8)
-    if cnt.sum() == 0:
-        return np.zeros(grid.shape, dtype=bool)
-    t_id = np.repeat(np.arange(len(tri)), cnt)
-    local = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    ci = i0[t_id] + local // np.maximum(nj[t_id], 1)
-    cj = j0[t_id] + local % np.maximum(nj[t_id], 1)
-    px, py = ci.astype(float), cj.astype(float)
-    ax, ay, az = x[t_id, 0], y[t_id, 0], z[t_id, 0]
-    bx, by, bz = x[t_id, 1], y[t_id, 1], z[t_id, 1]
-    cx, cy, cz = x[t_id, 2], y[t_id, 2], z[t_id, 2]
-    det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        l1 = ((px - ax) * (cy - ay) - (cx - ax) * (py - ay)) / det
-        l2 = ((bx - ax) * (py - ay) - (px - ax) * (by - ay)) / det
-        l0 = 1.0 - l1 - l2
-        ok = (np.abs(det) > 1e-14) & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
-        zc = l0 * az + l1 * bz + l2 * cz
-    k = np.clip(np.ceil(zc[ok]).astype(int), 0, nz)
-    np.add.at(toggles, (ci[ok], cj[ok], k), 1)
-    parity = np.cumsum(toggles, axis=2, dtype=np.int32)[:, :, :nz] % 2
-    return parity.astype(bool)
-
-
-def _surface_voxels(vertices, faces, grid: _Grid) -> np.ndarray:
-    """Voxels touched by the surface: triangles sampled at <= pitch/3 spacing."""
-    v = (np.asarray(vertices, dtype=float) - grid.origin) / grid.pitch
-    tri = v[np.asarray(faces, dtype=np.int64)]
-    edge = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
-    nsub = np.maximum(1, np.ceil(edge * 3.0).astype(int))
-    out = np.zeros(grid.shape, dtype=bool)
-    for n in np.unique(nsub):
-        sel = tri[nsub == n]
-        ii, jj = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-        keep = ii + jj <= n
-        w1, w2 = ii[keep] / n, jj[keep] / n
-        w0 = 1.0 - w1 - w2
-        pts = (sel[:, None, 0] * w0[None, :, None] + sel[:, None, 1] * w1[None, :, None]
-               + sel[:, None, 2] * w2[None, :, None]).reshape(-1, 3)
-        idx = np.rint(pts).astype(int)
-        good = np.all((idx >= 0) & (idx < np.array(grid.shape)), axis=1)
-        idx = idx[good]
-        out[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-    return out
-
-
-_DIRS26 = [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)]
-
-
-def _escape_count(wall: np.ndarray) -> np.ndarray:
-    """For each voxel, how many of the 26 lattice directions reach the grid border unblocked.
-
-    Exact directional sweep: esc_d(x) = free(x) and esc_d(x + d), esc_d = True outside the grid.
-    """
-    free = ~wall
-    count = np.zeros(wall.shape, dtype=np.uint8)
-    for d in _DIRS26:
-        a = next(i for i in range(3) if d[i] != 0)
-        others = [i for i in range(3) if i != a]
-        fa = np.moveaxis(free, a, 0)
-        ca = np.moveaxis(count, a, 0)
-        s1, s2 = d[others[0]], d[others[1]]
-        n = fa.shape[0]
-        order = range(n - 1, -1, -1) if d[a] > 0 else range(n)
-        prev = np.ones(fa.shape[1:], dtype=bool)
-        padded = np.ones((fa.shape[1] + 2, fa.shape[2] + 2), dtype=bool)
-        for i in order:
-            padded[1:-1, 1:-1] = prev
-            shifted = padded[1 + s1:1 + s1 + fa.shape[1], 1 + s2:1 + s2 + fa.shape[2]]
-            cur = fa[i] & shifted
-            ca[i] += cur
-            prev = cur
-    return count
-
-
-def _largest_component(mask: np.ndarray, connectivity: int = 1):
-    from scipy import ndimage
-
-    struct = ndimage.generate_binary_structure(3, connectivity)
-    lab, n = ndimage.label(mask, structure=struct)
-    if n == 0:
-        return np.zeros_like(mask), 0, lab, np.zeros(1, dtype=np.int64)
-    sizes = np.bincount(lab.ravel())
-    sizes[0] = 0
-    return lab == int(np.argmax(sizes)), n, lab, sizes
-
-
-def _choose_mode(closed, comps, genus, loops) -> str:
-    if not closed:
-        return "capped" if loops else "inside"
-    if comps == 1 and genus == 0:
-        return "inside"
-    return "cavity"
-
-
-def _shrinking_ball_radius(samples, normals, query_idx, r_max, min_sep, n_iter=40, k=32):
-    """Radius of the largest empty ball touching each query sample on its normal side.
-
-    Shrinking-ball medial-axis estimate (Ma, Bae & Choi 2012): start with radius r_max, then
-    repeatedly shrink to the ball through p and a sample q inside it,
-    r = |p - q|^2 / (2 n . (q - p)), until no sample lies inside. Samples closer to p than
-    ``min_sep`` (its face size) are ignored: on a faceted surface they only measure the facet
-    kinks, not the lumen.
-    """
-    from scipy.spatial import cKDTree
-
-    tree = cKDTree(samples)
-    p = samples[query_idx]
-    n = normals[query_idx]
-    sep = np.asarray(min_sep, dtype=float)
-    r = np.full(len(p), float(r_max))
-    active = np.ones(len(p), dtype=bool)
-    for _ in range(n_iter):
-        if not active.any():
-            break
-        ai = np.nonzero(active)[0]
-        c = p[ai] + r[ai, None] * n[ai]
-        dist, j = tree.query(c, k=k)
-        q = samples[j]  # (m, k, 3)
-        dq = q - p[ai, None, :]
-        denom = 2.0 * np.einsum("ik,ijk->ij", n[ai], dq)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r_new = np.einsum("ijk,ijk->ij", dq, dq) / denom
-        ok = ((dist < r[ai, None] * (1 - 1e-6)) & (np.linalg.norm(dq, axis=2) > sep[ai, None])
-              & (denom > 0) & (r_new < r[ai, None]))
-        r_cand = np.where(ok, r_new, np.inf).min(axis=1)
-        shrink = np.isfinite(r_cand)
-        r[ai[shrink]] = r_cand[shrink]
-        active[ai[~shrink]] = False
-    return r
-
-
-def _estimate_min_diameter(vertices, faces, mode, loops, rng) -> float:
-    """Smallest lumen diameter (m): min of the opening diameters and of the 10th percentile of
-    the lumen-side shrinking-ball diameters (a shape-diameter estimate)."""
-    v = np.asarray(vertices, dtype=float)
-    f = np.asarray(faces, dtype=np.int64)
-    cands = []
-    for lp in loops:
-        pp = v[lp]
-        cands.append(2.0 * np.linalg.norm(pp - pp.mean(axis=0), axis=1).mean())
-    diag = float(np.linalg.norm(v.max(0) - v.min(0)))
-    if mode == "capped":
-        cv, cf = _cap_loops(v, f, loops)
-        tri = cv[cf]
-        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
-        sign = -1.0 if vol > 0 else 1.0  # lumen side is opposite to the outward normal
-    elif mode == "inside":
-        tri = v[f]
-        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
-        sign = -1.0 if vol > 0 else 1.0
-    else:  # cavity: outward normals of the wall solid point into the lumen on its inner sheet
-        tri = v[f]
-        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
-        sign = 1.0 if vol > 0 else -1.0
-    # shrinking balls from the vertices along their (area-weighted) vertex normals, with the
-    # other vertices as samples: vertices lie on the true surface, so facet kinks do not bias it
-    tv = v[f]
-    fn = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
-    vn = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(vn, f[:, k], fn)
-    ln = np.linalg.norm(vn, axis=1)
-    ok = ln > 0
-    vn[ok] /= ln[ok, None]
-    q = np.nonzero(ok)[0]
-    if len(q) > 5000:
-        q = rng.choice(q, 5000, replace=False)
-    # ignore near-coincident vertices (closer than half the mean incident edge length)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    el = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
-    esum = np.bincount(e.ravel(), weights=np.repeat(el, 2), minlength=len(v))
-    ecnt = np.bincount(e.ravel(), minlength=len(v))
-    sep = 0.5 * esum[q] / np.maximum(ecnt[q], 1)
-    r = _shrinking_ball_radius(v, sign * vn, q, r_max=diag, min_sep=sep)
-    r = r[r < 0.5 * diag]
-    if len(r) >= 10:
-        cands.append(float(2.0 * np.percentile(r, 5)))
-    if not cands:
-        raise ValueError("could not estimate the lumen diameter; pass voxel_size explicitly")
-    return float(min(cands))
-
-
-def lumen_voxels(mesh, *, voxel_size=None, lumen="auto", max_voxels=6_000_000, seed=0):
-    """Voxelised lumen -> (mask, grid, mode, info). See the module docstring, step 1."""
-    v = np.asarray(mesh.vertices, dtype=float)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    if len(v) == 0 or len(f) == 0:
-        raise ValueError("mesh is empty")
-    closed, comps, genus, loops = _mesh_topology(v, f)
-    mode = _choose_mode(closed, comps, genus, loops) if lumen == "auto" else lumen
-    if mode not in ("capped", "inside", "cavity"):
-        raise ValueError(f"lumen must be 'auto', 'capped', 'inside' or 'cavity', got {lumen!r}")
-    if mode == "capped" and not loops:
-        raise ValueError("lumen='capped' needs an open surface with boundary loops")
-    info: dict = {"closed": closed, "components": comps, "genus": genus,
-                  "n_openings": len(loops), "notes": []}
-    bmin, bmax = v.min(axis=0), v.max(axis=0)
-    budget_pitch = float(np.cbrt(np.prod(bmax - bmin) / max_voxels))
-    if voxel_size is None:
-        d_min = _estimate_min_diameter(v, f, mode, loops, np.random.default_rng(seed))
-        info["estimated_min_diameter_m"] = d_min
-        pitch = max(d_min / 8.0, budget_pitch)
-        if pitch > d_min / 8.0 * 1.0001:
-            info["notes"].append(
-                f"voxel size limited by max_voxels={max_voxels}: {pitch * 1e3:.3g} mm = smallest "
-                f"lumen diameter / {d_min / pitch:.2g} (target /8)"
-            )
-    else:
-        pitch = float(voxel_size)
-        if not np.isfinite(pitch) or pitch <= 0:
-            raise ValueError(f"voxel_size must be a positive length in metres, got {voxel_size!r}")
-        n_vox = np.prod((bmax - bmin) / pitch + 6)
-        if n_vox > 20 * max_voxels:
-            raise ValueError(f"voxel_size {pitch:g} m gives about {n_vox:.3g} voxels; increase it")
-    grid = _make_grid(bmin, bmax, pitch)
-    if mode == "capped":
-        cv, cf = _cap_loops(v, f, loops)
-        mask = _inside_parity(cv, cf, grid)
-    elif mode == "inside":
-        mask = _inside_parity(v, f, grid)
-    else:
-        wall = _inside_parity(v, f, grid) | _surface_voxels(v, f, grid)
-        esc = _escape_count(wall)
-        free = ~wall
-        core, n_core, _, sizes = _largest_component(free & (esc <= 4), 1)
-        if not core.any():
-            raise ValueError("no enclosed lumen found inside the closed wall (is it a thick wall?)")
-        from scipy import ndimage
-
-        lab, _ = ndimage.label(free & (esc <= 9), structure=ndimage.generate_binary_structure(3, 1))
-        ids = np.unique(lab[core])
-        mask = np.isin(lab, ids[ids > 0])
-        info["discarded_enclosed_pockets"] = int(max(n_core - 1, 0))
-    if not mask.any():
-        raise ValueError("the lumen is empty at this voxel size; pass a smaller voxel_size")
-    info["n_lumen_voxels"] = int(mask.sum())
-    info["grid_shape"] = grid.shape
-    return mask, grid, mode, info
-
 
 # ----------------------------------------------------------------------------------------------
 # medial tree (TEASAR) -> graph
 # ----------------------------------------------------------------------------------------------
-_FWD13 = [d for d in _DIRS26 if d > (0, 0, 0)]
+_FWD13 = [d for d in LATTICE_DIRECTIONS_26 if d > (0, 0, 0)]
 
 
 def _voxel_graph(mask: np.ndarray, pitch: float, node_cost: np.ndarray | None):
@@ -769,18 +374,8 @@ def _tangents(p: np.ndarray) -> np.ndarray:
     return t / np.where(nrm > 0, nrm, 1.0)
 
 
-class _Distance:
-    """Exact distance to the mesh surface, D(p)."""
 
-    def __init__(self, vertices, faces):
-        self.v = np.asarray(vertices, dtype=float)
-        self.f = np.asarray(faces, dtype=np.int64)
-
-    def __call__(self, pts):
-        return point_mesh_distance(pts, self.v, self.f)
-
-
-def _recenter(p, dist: _Distance, max_step, fixed, n_iter=3, inside=None):
+def _recenter(p, dist: WallDistance, max_step, fixed, n_iter=3, inside=None):
     """Move points within their normal plane towards the maximum of the wall distance D.
 
     For a tube D = r - |rho| (rho = offset from the axis), so with probes at +-delta along a
@@ -815,7 +410,7 @@ def _nearest_on_polyline_to_line(c_pts, c0, d):
     return int(np.argmin(np.linalg.norm(perp, axis=1)))
 
 
-def _relocate_junction(node, r_j, inc, dist: _Distance):
+def _relocate_junction(node, r_j, inc, dist: WallDistance):
     """Place a junction where the side branches' axes meet the parent vessel's path.
 
     ``inc`` are the incident polylines oriented away from the junction (first point = node).
@@ -867,28 +462,6 @@ def _relocate_junction(node, r_j, inc, dist: _Distance):
     return c_pts[m], i1, i2, m, c_pts, r_new + moved
 
 
-def _exact_escape_count(points, vertices, faces) -> np.ndarray:
-    """Number of the 26 lattice directions whose ray from each point misses every triangle
-    (Moller & Trumbore 1997 ray-triangle test)."""
-    d = np.array(_DIRS26, dtype=float)
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    tri = np.asarray(vertices, dtype=float)[np.asarray(faces, dtype=np.int64)]
-    a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    pv = np.cross(d[:, None, :], e2[None])  # (26, F, 3)
-    det = np.einsum("rfk,fk->rf", pv, e1)
-    out = np.zeros(len(points), dtype=int)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / det
-        for i, p in enumerate(np.atleast_2d(points)):
-            tv = p - a
-            u = np.einsum("fk,rfk->rf", tv, pv) * inv
-            qv = np.cross(tv, e1)
-            v = (d @ qv.T) * inv
-            t = (qv * e2).sum(axis=1)[None] * inv
-            hit = (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
-            out[i] = int((~hit.any(axis=1)).sum())
-    return out
-
 
 def _trim_open_end(pts: np.ndarray, vertices, faces, max_escape: int = 9) -> int:
     """Leading points (from an end of a cavity lumen) that are no longer enclosed by the wall:
@@ -896,7 +469,7 @@ def _trim_open_end(pts: np.ndarray, vertices, faces, max_escape: int = 9) -> int
     more than a hemisphere). Only the first third of the branch is examined."""
     m = max(1, len(pts) // 3)
     k = 0
-    while k < m - 1 and _exact_escape_count(pts[k:k + 1], vertices, faces)[0] > max_escape:
+    while k < m - 1 and exact_escape_count(pts[k:k + 1], vertices, faces)[0] > max_escape:
         k += 1
     return k
 
@@ -938,6 +511,7 @@ def extract_centerline(
     spur_factor: float = 1.5,
     smoothing_voxels: float = 2.0,
     spacing: float | None = None,
+    progress=None,
 ) -> CenterlineGraph:
     """Centerline graph of a tubular surface mesh in metres (see the module docstring).
 
@@ -949,29 +523,48 @@ def extract_centerline(
     the end section are trimmed, junctions are moved to the local maximum of D (centre of the
     largest inscribed ball), points are re-centred in their normal plane, and for ``capped``
     lumens each end is extended straight to the centre of its opening.
+
+    ``progress(stage, seconds, detail)``, if given, is called after each stage: "voxel size",
+    "voxelise", "skeletonise", "graph", "prune" and "refine". Bad meshes raise
+    :class:`~magdrake.models.anatomy.io.MeshError` (a ValueError) naming the mesh's source file.
     """
+    import time
+
     from scipy import ndimage
 
+    def report(stage, t_start, detail):
+        if progress is not None:
+            progress(stage, time.perf_counter() - t_start, detail)
+
+    src = mesh_source(mesh)
     mask, grid, mode, info = lumen_voxels(mesh, voxel_size=voxel_size, lumen=lumen,
-                                          max_voxels=max_voxels)
+                                          max_voxels=max_voxels, progress=progress)
+    t0 = time.perf_counter()
     h = grid.pitch
-    keep, n_comp, _, _ = _largest_component(mask, 3)
+    keep, n_comp, _, _ = largest_voxel_component(mask, 3)
     if n_comp > 1:
         info["notes"].append(f"kept the largest of {n_comp} disconnected lumen pieces")
     mask = keep
     edt = ndimage.distance_transform_edt(mask) * h
     coords, parent, in_tree, root = _teasar_tree(mask, edt, h)
+    report("skeletonise", t0, f"medial tree of {int(in_tree.sum())} voxels")
+    t0 = time.perf_counter()
     node_vox, vbranches = _tree_branches(parent, in_tree, root)
     d_all = edt[tuple(coords.T)]
     node_d = d_all[node_vox]
+    report("graph", t0, f"{len(vbranches)} branches between {len(node_vox)} nodes")
 
     def pos_of_path(path):
         return grid.centers(coords[path])
 
+    t0 = time.perf_counter()
     edges = {k: (a, b, list(path)) for k, (a, b, path) in enumerate(vbranches)}
     removed = _simplify(edges, len(node_vox), pos_of_path, node_d, spur_factor)
+    report("prune", t0, f"{removed} spurs removed, {len(edges)} branches left")
     if not edges:
-        raise ValueError("no centerline branch found; pass a smaller voxel_size")
+        raise MeshError(f"{src}: no centerline branch found at voxel size {h:g} m; pass a smaller "
+                        "voxel size (voxel_size=..., or --voxel-size on the command line)")
+    t0 = time.perf_counter()
     used = sorted({a for a, _, _ in edges.values()} | {b for _, b, _ in edges.values()})
     renum = {n: i for i, n in enumerate(used)}
     edge_list = [(renum[a], renum[b], path) for a, b, path in edges.values()]
@@ -984,7 +577,7 @@ def extract_centerline(
 
     v = np.asarray(mesh.vertices, dtype=float)
     f = np.asarray(mesh.faces, dtype=np.int64)
-    dist = _Distance(v, f)
+    dist = WallDistance(v, f)
 
     def in_lumen(pts):
         idx = np.rint((pts - grid.origin) / h).astype(int)
@@ -1019,7 +612,7 @@ def extract_centerline(
 
     openings = np.zeros((0, 3))
     if mode == "capped":
-        openings = np.array([v[lp].mean(axis=0) for lp in _mesh_topology(v, f)[3]]).reshape(-1, 3)
+        openings = np.array([v[lp].mean(axis=0) for lp in mesh_topology(v, f)[3]]).reshape(-1, 3)
     spacing = h if spacing is None else float(spacing)
     branches, bnodes = [], []
     for (a, b), pts in zip(ends_of, poly):
@@ -1075,6 +668,7 @@ def extract_centerline(
         radii.append(alld[off:off + len(pts)])
         off += len(pts)
     info["removed_spurs"] = removed
+    report("refine", t0, f"{len(branches)} branches re-centred on the exact wall distance")
     return CenterlineGraph(
         branches=branches,
         radii=radii,
@@ -1193,16 +787,25 @@ def read_centerline_csv(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def centerline_file(path, out_csv, scale: float = 1.0, unit: str | None = None,
-                    **kwargs) -> CenterlineGraph:
+                    progress=None, **kwargs) -> CenterlineGraph:
     """Load a surface mesh (see io.load_surface), extract its centerline, write the CSV.
 
-    Extra keyword arguments go to :func:`extract_centerline`. Returns the graph
+    Extra keyword arguments go to :func:`extract_centerline`; ``progress(stage, seconds,
+    detail)`` is also called after "load" (with the face count) and "write". Returns the graph
     (``graph.summary()`` is a printable description).
     """
+    import time
+
     from .io import load_surface
 
+    t0 = time.perf_counter()
     mesh = load_surface(path, scale=scale, unit=unit)
-    graph = extract_centerline(mesh, **kwargs)
+    if progress is not None:
+        progress("load", time.perf_counter() - t0, f"{len(mesh.faces)} faces, {len(mesh.vertices)} vertices")
+    graph = extract_centerline(mesh, progress=progress, **kwargs)
+    t0 = time.perf_counter()
     write_centerline_csv(out_csv, graph)
+    if progress is not None:
+        progress("write", time.perf_counter() - t0, str(out_csv))
     graph.info["source"] = str(path)
     return graph

@@ -36,6 +36,8 @@ __all__ = [
     "MeshReport",
     "VolumeReport",
     "boundary_loops",
+    "count_components",
+    "edge_face_counts",
     "inspect_surface",
     "inspect_volume",
     "repair_surface",
@@ -111,7 +113,8 @@ class VolumeReport:
 
 
 # ----------------------------------------------------------------------------------------------
-def _edge_face_counts(faces: np.ndarray):
+def edge_face_counts(faces: np.ndarray):
+    """Unique undirected edges (sorted index pairs) and the number of faces using each."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     es = np.sort(e, axis=1)
     uniq, counts = np.unique(es, axis=0, return_counts=True)
@@ -122,7 +125,7 @@ def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
     """Vertex index cycles of the boundary (edges used by exactly one face), in order."""
     f = np.asarray(faces, dtype=np.int64)
     directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    uniq, counts = _edge_face_counts(f)
+    uniq, counts = edge_face_counts(f)
     bset = {tuple(x) for x in uniq[counts == 1]}
     bdir = [tuple(d) for d in directed if (min(d), max(d)) in bset]
     nxt: dict[int, list[int]] = {}
@@ -159,7 +162,8 @@ def _opening_of(vertices: np.ndarray, loop: np.ndarray) -> Opening:
     )
 
 
-def _n_components(n_vertices: int, faces: np.ndarray) -> int:
+def count_components(n_vertices: int, faces: np.ndarray) -> int:
+    """Number of connected components of the faces (through shared vertices)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -194,7 +198,7 @@ def inspect_surface(mesh, *, size_limits=DEFAULT_SIZE_LIMITS_M) -> MeshReport:
         raise ValueError(f"{source}: empty mesh ({len(v)} vertices, {len(f)} faces)")
     bmin, bmax = v.min(axis=0), v.max(axis=0)
     diag = float(np.linalg.norm(bmax - bmin))
-    uniq_e, counts = _edge_face_counts(f)
+    uniq_e, counts = edge_face_counts(f)
     n_nonmanifold = int((counts > 2).sum())
     n_boundary = int((counts == 1).sum())
     loops = boundary_loops(f) if n_boundary else []
@@ -208,7 +212,7 @@ def inspect_surface(mesh, *, size_limits=DEFAULT_SIZE_LIMITS_M) -> MeshReport:
     n_dup_verts = int(len(v) - len(np.unique(np.round(v / max(diag, 1e-300) * 1e9), axis=0)))
     used = np.unique(f)
     chi = int(len(used) - len(uniq_e) + len(f))
-    n_comp = _n_components(len(v), f)
+    n_comp = count_components(len(v), f)
     winding = _winding_consistent(f)
     watertight = n_boundary == 0 and n_nonmanifold == 0
     genus = None
@@ -266,7 +270,9 @@ def inspect_surface(mesh, *, size_limits=DEFAULT_SIZE_LIMITS_M) -> MeshReport:
         d.append(f"{n_dup_faces} duplicate faces")
     if n_dup_verts:
         d.append(f"{n_dup_verts} duplicate (coincident, unmerged) vertices")
-    if volume is not None and volume < 0:
+    if volume is not None and abs(volume) <= 1e-9 * diag**3:
+        d.append("closed surface encloses no volume (flat or zero-thickness mesh)")
+    elif volume is not None and volume < 0:
         d.append("closed surface has negative signed volume: normals point inwards")
     if n_comp > 1:
         nt.append(f"{n_comp} connected components (e.g. separate inner and outer surfaces)")
@@ -331,12 +337,12 @@ def inspect_volume(
     interior = interior_vertex_mask(len(v), t)
     n_int = int(interior.sum())
     n_used = int(len(np.unique(t)))
-    b_edges, b_counts = _edge_face_counts(bf)
+    b_edges, b_counts = edge_face_counts(bf)
     b_watertight = bool(np.all(b_counts == 2))
     b_genus = None
     if b_watertight and _winding_consistent(bf):
         chi = len(np.unique(bf)) - len(b_edges) + len(bf)
-        comps = _n_components(len(v), bf)
+        comps = count_components(len(v), bf)
         if (2 * comps - chi) % 2 == 0:
             b_genus = (2 * comps - chi) // 2
     prob = problematic_simplices(v, np.where((vol < 0)[:, None], t[:, [0, 1, 3, 2]], t))

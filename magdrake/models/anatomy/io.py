@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "MeshError",
     "UNIT_FACTORS",
     "SURFACE_EXTENSIONS",
     "VOLUME_EXTENSIONS",
@@ -51,6 +52,11 @@ SURFACE_EXTENSIONS = (".stl", ".obj", ".ply")
 VOLUME_EXTENSIONS = (".msh", ".vtk")
 #: plausible bounding-box diagonal of an anatomy, metres (1 mm .. 2 m).
 DEFAULT_SIZE_LIMITS_M = (1e-3, 2.0)
+
+
+class MeshError(ValueError):
+    """A mesh file or mesh that cannot be used: the message is one line naming the file (or
+    mesh) and what was expected. A ValueError, so the command line reports it with exit code 2."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -185,12 +191,14 @@ def load_surface(
 
     _to_metres(np.zeros((1, 3)), scale, unit, pose)  # validate the arguments before reading
     p = _check_path(path, SURFACE_EXTENSIONS, "surface")
+    _sniff_surface_file(p)
     if p.suffix.lower() == ".obj":
         _check_obj_triangles(p)
     try:
         loaded = trimesh.load(str(p), process=False, force=None)
     except Exception as exc:  # trimesh raises assorted exception types on corrupt files
-        raise ValueError(f"{p}: could not be read as a surface mesh ({exc})") from exc
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise MeshError(f"{p}: could not be read as a {p.suffix.lower()} surface mesh ({detail})") from exc
     if isinstance(loaded, trimesh.Scene):
         geoms = [g for g in loaded.geometry.values() if isinstance(g, trimesh.Trimesh)]
         if not geoms:
@@ -205,7 +213,13 @@ def load_surface(
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"{p}: faces must be triangles, got faces of shape {faces.shape}")
     if not np.all(np.isfinite(verts)):
-        raise ValueError(f"{p}: vertex coordinates contain NaN or infinity")
+        bad = int((~np.all(np.isfinite(verts), axis=1)).sum())
+        raise MeshError(f"{p}: {bad} of {len(verts)} vertices have NaN or infinite coordinates; "
+                        "expected finite numbers")
+    if faces.min() < 0 or faces.max() >= len(verts):
+        raise MeshError(f"{p}: faces reference vertex {int(faces.max()) + 1} but the file has "
+                        f"{len(verts)} vertices")
+    _check_not_degenerate(p, verts, faces)
     verts_m = _to_metres(verts, scale, unit, pose)
     _check_size(verts_m, p, scale, unit, size_limits)
     mesh = trimesh.Trimesh(vertices=verts_m, faces=faces, process=False, validate=False)
@@ -223,17 +237,90 @@ def load_surface(
     return mesh
 
 
+def _sniff_surface_file(p: Path) -> None:
+    """Reject files that are not what their extension says before trimesh guesses at them
+    (trimesh tries to decode unknown bytes as text, which fails with unrelated messages)."""
+    size = p.stat().st_size
+    ext = p.suffix.lower()
+    if size == 0:
+        raise MeshError(f"{p}: the file is empty (0 bytes); expected a {ext} triangle surface")
+    with open(p, "rb") as fh:
+        head = fh.read(min(size, 4096))
+    if ext == ".stl":
+        n = int(np.frombuffer(head[80:84], dtype="<u4")[0]) if size >= 84 else -1
+        if size >= 84 and size == 84 + 50 * n:
+            return  # binary STL: 80-byte header, triangle count, 50 bytes per triangle
+        if head.lstrip().lower().startswith(b"solid") and _is_text(head):
+            return  # ASCII STL
+        binary = (f"a binary STL (its header announces {n} triangles, so 84 + 50 x {n} = "
+                  f"{84 + 50 * n} bytes)" if n >= 0 else "a binary STL (at least 84 bytes)")
+        raise MeshError(f"{p}: not an STL file: its {size} bytes are neither {binary} nor an ASCII "
+                        "STL (text starting with 'solid')")
+    if ext == ".ply":
+        if not head.startswith(b"ply"):
+            raise MeshError(f"{p}: not a PLY file (expected the first line 'ply')")
+        return
+    if not _is_text(head):  # .obj
+        raise MeshError(f"{p}: not a text OBJ file (binary data near the start); expected lines "
+                        "'v x y z' and 'f i j k'")
+
+
+def _is_text(data: bytes) -> bool:
+    """Text in an ASCII-compatible encoding: no NUL byte, few control bytes, decodable as UTF-8
+    or with at most a few undecodable bytes (Latin-1 comments)."""
+    if b"\0" in data:
+        return False
+    ctrl = sum(1 for b in data if b < 32 and b not in (9, 10, 12, 13))
+    if ctrl > 0.01 * len(data):
+        return False
+    bad = len(data.decode("utf-8", errors="replace").encode("utf-8")) - len(data)
+    return bad <= 0.05 * len(data) + 3
+
+
+def _check_not_degenerate(p: Path, verts: np.ndarray, faces: np.ndarray) -> None:
+    """At least one triangle of non-zero area (relative to the mesh size)."""
+    tri = verts[faces]
+    diag = float(np.linalg.norm(verts.max(axis=0) - verts.min(axis=0)))
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    n_distinct = len(np.unique(verts[np.unique(faces)], axis=0))
+    if n_distinct < 3 or not np.any(area > 1e-12 * diag**2):
+        raise MeshError(
+            f"{p}: degenerate mesh: {len(faces)} face(s) on {n_distinct} distinct vertex position(s), "
+            "all of zero area; expected a surface with triangles of non-zero area"
+        )
+
+
 def _check_obj_triangles(p: Path) -> None:
-    """trimesh silently triangulates OBJ polygons; reject them so the user knows."""
+    """trimesh silently triangulates OBJ polygons; reject them so the user knows. Also check
+    that there are faces and that they reference existing vertices (1-based, or negative:
+    relative to the vertices read so far)."""
+    n_v, n_f, top = 0, 0, (0, 0)  # top: (largest positive vertex reference, its line)
     with open(p, "r", errors="replace") as fh:
         for lineno, line in enumerate(fh, 1):
-            if line.startswith("f ") or line.startswith("f\t"):
-                n = len(line.split()) - 1
-                if n != 3:
-                    raise ValueError(
-                        f"{p}:{lineno}: faces must be triangles, found a face with {n} vertices "
-                        "(triangulate the mesh before import)"
+            if line.startswith(("v ", "v\t")):
+                n_v += 1
+            elif line.startswith(("f ", "f\t")):
+                n_f += 1
+                refs = line.split()[1:]
+                if len(refs) != 3:
+                    raise MeshError(
+                        f"{p}:{lineno}: faces must be triangles, found a face with {len(refs)} "
+                        "vertices (triangulate the mesh before import)"
                     )
+                for r in refs:
+                    try:
+                        k = int(r.split("/")[0])
+                    except ValueError:
+                        raise MeshError(f"{p}:{lineno}: face entry {r!r} is not a vertex number") from None
+                    if k == 0 or n_v + 1 + k < 1:
+                        raise MeshError(f"{p}:{lineno}: face entry {k} refers to no vertex ({n_v} read so far)")
+                    top = max(top, (k, lineno))
+    if top[0] > n_v:
+        raise MeshError(f"{p}:{top[1]}: a face references vertex {top[0]} but the file has {n_v} "
+                        "vertices ('v' lines)")
+    if n_f == 0:
+        what = "empty mesh: no vertices and no faces" if n_v == 0 else f"no faces ('f' lines), only {n_v} vertices"
+        raise MeshError(f"{p}: {what}; expected a triangle surface")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -446,12 +533,23 @@ def refine_volume_for_soft(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.n
 
 
 def _read_meshio(p: Path):
+    import contextlib
+    import io as _io
+
     import meshio
 
-    try:
-        return meshio.read(str(p))
-    except Exception as exc:  # meshio raises ReadError, ValueError, KeyError... on bad input
-        raise ValueError(f"{p}: could not be read as a volume mesh by meshio ({exc})") from exc
+    if p.stat().st_size == 0:
+        raise MeshError(f"{p}: the file is empty (0 bytes); expected a {p.suffix.lower()} volume mesh")
+    said = _io.StringIO()
+    try:  # meshio prints its own diagnostics and calls sys.exit() on some unreadable files
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            return meshio.read(str(p))
+    except (Exception, SystemExit) as exc:  # ReadError, ValueError, KeyError, SystemExit...
+        detail = " ".join((str(exc) if not isinstance(exc, SystemExit) else "").split())
+        lines = [ln.strip() for ln in said.getvalue().splitlines()
+                 if ln.strip() and not ln.startswith("Warning")]
+        detail = detail or (lines[0] if lines else type(exc).__name__)
+        raise MeshError(f"{p}: could not be read as a volume mesh by meshio ({detail})") from None
 
 
 def load_volume(
@@ -507,6 +605,10 @@ def load_volume(
         raise ValueError(f"{p}: 2-D node coordinates cannot hold tetrahedra")
     if tets.min() < 0 or tets.max() >= len(points):
         raise ValueError(f"{p}: tetrahedra reference nodes outside 0..{len(points) - 1}")
+    if not np.all(np.isfinite(points[np.unique(tets)])):
+        bad = int((~np.all(np.isfinite(points[np.unique(tets)]), axis=1)).sum())
+        raise MeshError(f"{p}: {bad} tetrahedron nodes have NaN or infinite coordinates; "
+                        "expected finite numbers")
     # compact: drop nodes no tet uses (Gmsh keeps geometry points etc.)
     used = np.unique(tets)
     remap = -np.ones(len(points), dtype=np.int64)

@@ -10,9 +10,14 @@ Signal flow (capsule_pid with arm-held magnets)::
     TrajectorySource -> CapsulePositionController -> PermanentMagnetAllocation -> arm PD (plant)
     plant body poses -> RobotPoses (pose port) --^            plant body poses -> MagneticWrench
     MagneticWrench.spatial_forces -> plant applied_spatial_force
+
+``out_dir`` None builds without a results folder (the logs go to ``os.devnull``);
+:func:`check_build` (``magdrake check``) builds that way, sets the initial conditions and
+evaluates the initial state once, so a scenario that passes ``check`` also builds in ``run``.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -280,7 +285,9 @@ def _add_tracking(builder, plant, s: sc.Scenario, robots, magnets, bindings, eve
     return {"robot": robot, "sensors": sensors, "estimator": est, "array": arr}
 
 
-def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simulation:
+def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None) -> Simulation:
+    """The diagram of ``scenario``; files (timeseries.csv, commands.csv) go into ``out_dir``
+    (None: nowhere).  BuildError names the field of a setting that cannot be built."""
     from .actuators import make_current_source
 
     s = scenario
@@ -378,6 +385,8 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
     trajectories, desired_ports = {}, {}
     for i, t in enumerate(s.trajectories):
         name = t.robot or s.robots[0].name
+        if name not in robots:
+            raise BuildError(f"trajectories[{i}].robot: '{name}' is not a capsule; capsules are {list(robots)}")
         model = _trajectory_model(i, t, robots[name])
         src = builder.AddSystem(TrajectorySource(model))
         src.set_name(f"trajectory_{name}")
@@ -524,9 +533,15 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
 
     rod_wiring = None
     if rod_setup is not None:
-        rod_wiring = rod_builder.connect_rods(builder, plant, s, rod_setup, wrench=wrench,
-                                              current_sources=current_sources, arms=arms, events=events,
-                                              out_dir=Path(out_dir), meshcat=meshcat)
+        try:
+            rod_wiring = rod_builder.connect_rods(builder, plant, s, rod_setup, wrench=wrench,
+                                                  current_sources=current_sources, arms=arms, events=events,
+                                                  out_dir=None if out_dir is None else Path(out_dir),
+                                                  meshcat=meshcat)
+        except ValueError as exc:
+            if isinstance(exc, BuildError):
+                raise
+            raise BuildError(str(exc)) from None
         for name, port in rod_wiring.command_ports.items():
             if name in command_ports:
                 raise BuildError(f"actuators: '{name}' is driven by both the capsule and the rod controller")
@@ -624,7 +639,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path, meshcat=None) -> Simu
         monitor = _add_contact_monitor(builder, plant, env_setup, robots, rod_setup, s.simulation.time_step)
         handles["environment"], handles["contact_monitor"] = env_setup, monitor
         extra.append(("contact", monitor.columns, monitor.GetOutputPort("contact")))
-    logger = builder.AddSystem(CsvLogger(Path(out_dir) / "timeseries.csv",
+    logger = builder.AddSystem(CsvLogger(os.devnull if out_dir is None else Path(out_dir) / "timeseries.csv",
                                          groups + [(g, cols) for g, cols, _ in extra], s.simulation.log_rate))
     logger.set_name("csv_logger")
     builder.Connect(signals.GetOutputPort("signals"), logger.GetInputPort("robot_state"))
@@ -671,3 +686,60 @@ def set_initial_conditions(sim: Simulation, root_context) -> None:
     env = sim.handles.get("environment")
     if env is not None:
         env.lock_sheaths(plant_context)
+
+
+def _describe_failure(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    text = text if len(text) <= 400 else text[:400] + "..."
+    return f"{type(exc).__name__}: {text}" if not isinstance(exc, ValueError) else text
+
+
+def check_build(scenario: sc.Scenario, meshcat=None) -> dict:
+    """Build ``scenario`` without a results folder, set its initial conditions and evaluate its
+    initial state once (the simulator's initialisation: every logged signal at t = 0, the
+    magnetic wrench, the sensors and estimators), without simulating.
+
+    Raises BuildError naming the field where the builder knows it; a failure of the initial
+    evaluation (e.g. a singular field) is a BuildError too.  Returns a summary: ``systems``,
+    ``positions`` and ``velocities`` of the plant, ``build_time_s``.
+    """
+    import time
+
+    from pydrake.systems.analysis import Simulator
+
+    t0 = time.perf_counter()
+    sim = None
+    try:
+        try:
+            sim = build_simulation(scenario, None, meshcat=meshcat)
+        except BuildError:
+            raise
+        except (ValueError, RuntimeError, ArithmeticError, OSError) as exc:
+            raise BuildError(f"cannot build the diagram: {_describe_failure(exc)}") from None
+        try:
+            simulator = Simulator(sim.diagram)
+            root = simulator.get_mutable_context()
+            set_initial_conditions(sim, root)
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                simulator.Initialize()
+                sim.logger.write_row(sim.logger.GetMyContextFromRoot(root))  # no-op if Initialize logged t = 0
+        except (ValueError, RuntimeError, ArithmeticError) as exc:
+            raise BuildError(f"the initial state cannot be evaluated: {_describe_failure(exc)}") from None
+        data = sim.logger.data()
+        cols = sim.logger.columns
+        physical = [k for k, c in enumerate(cols) if c.endswith(("_T", "_N", "_Nm")) or c.endswith(("x_m", "y_m", "z_m"))
+                    and ".estimated_" not in c and ".sampled_" not in c and ".desired_" not in c]
+        if len(data):
+            bad = [cols[k] for k in physical if not np.isfinite(data[-1, k])]
+            if bad:
+                raise BuildError(f"the initial state evaluates to non-finite values ({', '.join(bad[:6])}"
+                                 f"{', ...' if len(bad) > 6 else ''}): a source or sensor at a magnet's position?")
+        return {"systems": len(sim.diagram.GetSystems()), "positions": sim.plant.num_positions(),
+                "velocities": sim.plant.num_velocities(), "build_time_s": time.perf_counter() - t0}
+    finally:
+        if sim is not None:
+            sim.logger.close()
+            rods = sim.handles.get("rods")
+            recorder = getattr(rods, "recorder", None)
+            if recorder is not None:
+                recorder.close()

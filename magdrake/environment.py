@@ -39,7 +39,8 @@ from .models.anatomy import io as mesh_io
 from .models.anatomy.procedural import ANATOMY_NAMES, Anatomy, bundled_anatomy_dir, load_bundled_anatomy
 
 __all__ = ["SPECIAL", "CONTACT_METHODS", "EnvironmentSetup", "resolve_mesh_file", "load_environment_anatomy",
-           "check_environment", "contact_method", "add_environment_anatomy"]
+           "check_environment", "contact_method", "add_environment_anatomy", "bundled_anatomy_names",
+           "bundled_target_names"]
 
 SPECIAL = ("none", "floor")
 CONTACT_METHODS = ("auto", "hydroelastic_tissue", "hydroelastic_wall", "wall_boxes")
@@ -53,6 +54,21 @@ def resolve_mesh_file(name: str) -> Path:
         return p
     q = bundled_anatomy_dir() / p
     return q if q.is_file() else p
+
+
+def bundled_anatomy_names() -> tuple:
+    """Names of the bundled anatomies (``anatomies/<name>_meta.json``)."""
+    return tuple(ANATOMY_NAMES)
+
+
+@functools.lru_cache(maxsize=16)
+def bundled_target_names(name: str) -> tuple:
+    """Sorted target names of bundled anatomy ``name``, read from its metadata file only (cheap:
+    the load-time checks of ``rod_control.targets`` / ``path_target`` need no mesh)."""
+    import json
+
+    meta = json.loads((bundled_anatomy_dir() / f"{name}_meta.json").read_text())
+    return tuple(sorted(meta.get("targets", {})))
 
 
 def _is_mesh_name(name: str) -> bool:
@@ -138,6 +154,16 @@ def contact_method(env, anatomy: Anatomy) -> str:
 
 def check_environment(env) -> list[str]:
     """Load-time checks of ``environment`` (messages without the ``environment.`` prefix)."""
+    try:
+        return _check_environment(env)
+    except OSError as exc:  # e.g. a path component longer than the file system allows
+        name = env.volume if env.volume and str(exc.filename or "").endswith(str(env.volume)) else env.anatomy
+        field_ = "volume" if name is env.volume and env.volume else "anatomy"
+        shown = name if len(name) <= 80 else f"{name[:80]}... ({len(name)} characters)"
+        return [f"{field_}: cannot read '{shown}': {exc.strerror or exc}"]
+
+
+def _check_environment(env) -> list[str]:
     out = []
     a = env.anatomy
     if a in SPECIAL:

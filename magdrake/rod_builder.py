@@ -27,6 +27,7 @@ by adding the anatomy geometry, without changing this module's control wiring.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -87,7 +88,7 @@ class RodWiring:
     controller: object = None        # RodController
     tip_state: object = None         # RodTipState
     tip_override: object = None      # TipStateOverride (tracking closes the loop) or None
-    recorder: object = None          # CommandRecorder (out_dir/commands.csv)
+    recorder: object = None          # CommandRecorder (out_dir/commands.csv; os.devnull without out_dir)
     arm_q_init: dict = field(default_factory=dict)          # arm name -> initial joints (rad)
     targets: dict = field(default_factory=dict)             # target name -> (position W, deflection deg)
     target_radius: float = 0.0
@@ -304,8 +305,9 @@ def _filter_arms(setup: RodSetup, plant, arms):
 
 
 def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wrench, current_sources: dict,
-                 arms: dict, events, out_dir: Path, meshcat=None) -> RodWiring:
-    """Wire drives, controller and logging of the rods (after Finalize); ValueError on bad settings."""
+                 arms: dict, events, out_dir: Path | None, meshcat=None) -> RodWiring:
+    """Wire drives, controller and logging of the rods (after Finalize); ValueError on bad settings.
+    ``out_dir`` None: the command recorder writes nothing (os.devnull)."""
     from .plant.continuum_robot import connect_constant_desired_state
     from .systems import rod_control as rcs
 
@@ -344,7 +346,8 @@ def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wren
     if controlled is not None:
         specs = _connect_controller(builder, plant, scenario, setup, wiring, specs, wrench=wrench,
                                     current_sources=current_sources, arms=arms, events=events,
-                                    out_dir=Path(out_dir), meshcat=meshcat, period=period, dt=dt)
+                                    out_dir=None if out_dir is None else Path(out_dir), meshcat=meshcat,
+                                    period=period, dt=dt)
     signals = builder.AddSystem(rcs.RodSignals(specs, len(wrench.magnets)))
     signals.set_name("rod_signals")
     builder.Connect(plant.get_body_poses_output_port(), signals.GetInputPort("body_poses"))
@@ -400,7 +403,7 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
             raise ValueError(f"rod_control.replay_file: {kind} directions but steering is '{rc.steering}'")
     else:
         mode, kind = "velocity", rc.steering
-    recorder = rcs.CommandRecorder(out_dir / "commands.csv", mode, kind)
+    recorder = rcs.CommandRecorder(os.devnull if out_dir is None else out_dir / "commands.csv", mode, kind)
     wiring.recorder = recorder
     q_max = rc.max_insertion if rc.max_insertion > 0 else math.inf
     u0 = np.concatenate([[0.0], d0])  # every device's command before its first tick

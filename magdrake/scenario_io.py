@@ -3,13 +3,22 @@
 The typed load itself is Drake's ``pydrake.common.yaml.yaml_load_typed``.  Before it, the raw
 YAML tree is checked against the dataclass schema so that every problem is reported with the
 file, the dotted path of the field (``robots[0].mass``) and what was expected; after it, the
-value ranges declared in the fields' metadata and each config's own ``validate`` hook run.
+value ranges declared in the fields' metadata (:mod:`magdrake.config_fields`), each config's own
+``validate`` hook and the cross-field checks of :func:`_check_cross` run.
+
+Bad input of any kind ends in a :class:`ScenarioError` whose message names the file (or the
+``--set`` assignment), the dotted path and the expectation: a file that is not UTF-8 text, a
+name or path too long for the file system, YAML that is not a mapping, nested too deeply, or
+expands aliases beyond :data:`MAX_YAML_NODES` values ("billion laughs"), numbers with thousands
+of digits, NaN, inf and values outside the accepted ranges.
 """
 from __future__ import annotations
 
+import codecs
 import dataclasses as dc
 import difflib
 import math
+import re
 import typing
 from importlib import resources
 from pathlib import Path
@@ -18,10 +27,41 @@ from typing import Any, Iterable
 import yaml
 
 from . import scenario as sc
+from .config_fields import MAX_TEXT
+
+#: Longest scenario name or path argument (PATH_MAX on Linux).
+MAX_SOURCE_CHARS = 4096
+#: Largest scenario file or text (the bundled ones are below 40 kB).
+MAX_FILE_BYTES = 16 * 1024 * 1024
+#: Most YAML values in one document, aliases counted at every use.
+MAX_YAML_NODES = 1_000_000
+#: Deepest YAML nesting (a scenario needs about 6 levels).
+MAX_YAML_DEPTH = 64
+#: Most time steps of one run (duration / time_step).
+MAX_STEPS = 10_000_000
+#: Most rows of timeseries.csv (duration x log_rate).
+MAX_LOG_ROWS = 2_000_000
+#: Most sensors of one array.
+MAX_SENSORS = 1000
+#: Problems listed in one message (the rest are counted).
+MAX_LISTED_PROBLEMS = 20
+#: Integers with more digits than this are not parsed (Python refuses above 4300).
+_MAX_INT_DIGITS = 30
 
 
 class ScenarioError(ValueError):
     """A scenario file or override is invalid.  The message names file, field and expectation."""
+
+
+def _short(text, n: int = 80) -> str:
+    """``text`` cut to ``n`` characters for a message, with its length when cut."""
+    text = str(text)
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+
+
+def _one_line(exc) -> str:
+    """An exception's message on one line (PyYAML's span several, with a context snippet)."""
+    return _short(" ".join(str(exc).split()), 400)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -35,6 +75,17 @@ class Tagged(dict):
         self.tag = tag
 
 
+class BigNumber:
+    """An integer literal with too many digits to be meant (or parsed: Python refuses > 4300)."""
+
+    def __init__(self, text: str):
+        self.text = text
+        self.digits = sum(c.isdigit() for c in text)
+
+    def __repr__(self) -> str:
+        return f"a {self.digits}-digit integer"
+
+
 class _Loader(yaml.SafeLoader):
     pass
 
@@ -46,17 +97,26 @@ def _construct_tagged(loader, tag_suffix, node):
         None, None, f"tag !{tag_suffix} must be applied to a mapping", node.start_mark)
 
 
-_Loader.add_multi_constructor("!", _construct_tagged)
-# YAML 1.1 (PyYAML) reads 1e-3 as a string; scenario authors mean a number (as YAML 1.2 does).
-import re as _re  # noqa: E402
+def _construct_int(loader, node):
+    text = loader.construct_scalar(node)
+    if sum(c.isdigit() for c in str(text)) > _MAX_INT_DIGITS:
+        return BigNumber(str(text))
+    return yaml.SafeLoader.construct_yaml_int(loader, node)
 
+
+_Loader.add_multi_constructor("!", _construct_tagged)
+_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+# A date-like scalar (2024-01-31) stays a string: no scenario field is a date, and an invalid
+# date (2024-13-45) would otherwise fail with a bare ValueError.
+_Loader.add_constructor("tag:yaml.org,2002:timestamp", yaml.SafeLoader.construct_yaml_str)
+# YAML 1.1 (PyYAML) reads 1e-3 as a string; scenario authors mean a number (as YAML 1.2 does).
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    _re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                     |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
                     |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                     |[-+]?\.(?:inf|Inf|INF)
-                    |\.(?:nan|NaN|NAN))$""", _re.X),
+                    |\.(?:nan|NaN|NAN))$""", re.X),
     list("-+0123456789."))
 
 
@@ -75,6 +135,81 @@ def dump_raw(tree) -> str:
     return yaml.dump(tree, Dumper=_Dumper, sort_keys=False, default_flow_style=None)
 
 
+def _node_children(node) -> list:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for kv in node.value for n in kv]
+    return []
+
+
+def _check_node_graph(root, label: str) -> None:
+    """Reject recursive aliases, nesting deeper than MAX_YAML_DEPTH and documents that expand
+    (aliases counted at every use) to more than MAX_YAML_NODES values, without expanding them."""
+    size: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    state: dict[int, int] = {}  # 1: on the current path, 2: done
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        nid = id(node)
+        children = _node_children(node)
+        if done:
+            size[nid] = 1 + sum(size[id(c)] for c in children)
+            depth[nid] = 1 + max((depth[id(c)] for c in children), default=0)
+            state[nid] = 2
+            if size[nid] > MAX_YAML_NODES:
+                raise ScenarioError(f"{label}: the YAML expands to more than {MAX_YAML_NODES:,} values (aliases "
+                                    f"counted at every use, line {node.start_mark.line + 1}); a scenario has far fewer")
+            if depth[nid] > MAX_YAML_DEPTH:
+                raise ScenarioError(f"{label}: the YAML is nested more than {MAX_YAML_DEPTH} levels deep "
+                                    f"(line {node.start_mark.line + 1}); a scenario needs about 6")
+            continue
+        if state.get(nid) == 2:
+            continue
+        state[nid] = 1
+        stack.append((node, True))
+        for c in children:
+            if state.get(id(c)) == 1:
+                raise ScenarioError(f"{label}: recursive YAML alias at line {c.start_mark.line + 1}: a node "
+                                    "refers to itself")
+            stack.append((c, False))
+
+
+def load_yaml_text(text: str, label: str):
+    """Parse YAML ``text`` with the scenario loader, guarded against bombs and deep nesting.
+
+    Raises :class:`ScenarioError` naming ``label`` for text that is too long, not valid YAML,
+    nested deeper than :data:`MAX_YAML_DEPTH`, with recursive aliases, or expanding to more
+    than :data:`MAX_YAML_NODES` values.
+    """
+    if not isinstance(text, str):
+        raise ScenarioError(f"{label}: expected YAML text, got {type(text).__name__}")
+    if len(text) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{label}: the text is {len(text):,} characters long; scenario files are at most "
+                            f"{MAX_FILE_BYTES // 2**20} MB")
+    loader = None
+    try:
+        loader = _Loader(text)  # the reader rejects control characters here
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_node_graph(node, label)
+        return loader.construct_document(node)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{label}: not valid YAML: {_one_line(exc)}") from None
+    except RecursionError:
+        raise ScenarioError(f"{label}: the YAML is nested too deeply (more than {MAX_YAML_DEPTH} levels); "
+                            "a scenario needs about 6") from None
+    except (ValueError, TypeError, OverflowError) as exc:  # a scalar PyYAML cannot construct
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError(f"{label}: not valid YAML: {_one_line(exc)}") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
 # ---------------------------------------------------------------------------------------------
 # Locating scenarios
 # ---------------------------------------------------------------------------------------------
@@ -89,23 +224,74 @@ def bundled_scenarios() -> dict[str, str]:
     return out
 
 
+def decode_scenario_bytes(data: bytes, label: str) -> str:
+    """UTF-8 text of a scenario file (a UTF-8 byte-order mark is dropped); ScenarioError naming
+    ``label`` for UTF-16/32, another encoding or a binary file."""
+    for bom, name in ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
+                      (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16")):
+        if data.startswith(bom):
+            raise ScenarioError(f"{label}: not UTF-8 YAML text: the file is {name} encoded (byte-order mark "
+                                f"{' '.join(f'0x{b:02x}' for b in bom)}); save it as UTF-8")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{label}: not UTF-8 YAML text: byte 0x{data[exc.start]:02x} at offset {exc.start} is "
+                            "not valid UTF-8 (a binary file, or text in another encoding: save it as UTF-8)") from None
+    if "\x00" in text:
+        raise ScenarioError(f"{label}: not UTF-8 YAML text: it contains NUL bytes (offset {text.index(chr(0))}; "
+                            "a binary file, or UTF-16 text without a byte-order mark)")
+    return text
+
+
+def _read_scenario_file(path: Path, shown: str) -> str:
+    try:
+        if path.is_dir():
+            raise ScenarioError(f"scenario path '{shown}' is a folder, not a YAML file")
+        if not path.is_file():
+            raise ScenarioError(f"scenario file not found: {shown}")
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{shown}: the file is {size:,} bytes; scenario files are at most "
+                                f"{MAX_FILE_BYTES // 2**20} MB")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file '{shown}': {exc.strerror or exc}") from None
+    return decode_scenario_bytes(data, shown)
+
+
 def resolve_scenario_source(name_or_path: str) -> tuple[str, str]:
     """Return (yaml text, label for messages) of a bundled name or a file path."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
-            raise ScenarioError(f"scenario file not found: {name_or_path}")
-        return path.read_text(), str(path)
+    name = str(name_or_path)
+    if not name.strip():
+        raise ScenarioError("scenario: empty name; give a bundled scenario name (magdrake list) or a YAML file path")
+    if "\x00" in name:
+        raise ScenarioError(f"scenario '{_short(name.replace(chr(0), '?'))}': the name contains a NUL character")
+    if len(name) > MAX_SOURCE_CHARS:
+        raise ScenarioError(f"scenario name or path '{_short(name, 60)}' is too long ({len(name):,} characters); "
+                            f"expected a bundled scenario name or a file path of at most {MAX_SOURCE_CHARS} characters")
+    path = Path(name)
+    shown = _short(name, 120)
+    try:
+        is_file_arg = path.suffix.lower() in (".yaml", ".yml") or path.exists()
+    except OSError as exc:  # e.g. a path component longer than the file system allows
+        raise ScenarioError(f"cannot access scenario file '{shown}': {exc.strerror or exc}") from None
+    if is_file_arg:
+        label = str(path) if len(str(path)) <= 300 else shown
+        return _read_scenario_file(path, label), label
     folder = resources.files("magdrake.scenarios")
-    entry = folder / f"{name_or_path}.yaml"
-    if not entry.is_file():
-        names = list(bundled_scenarios())
-        close = difflib.get_close_matches(name_or_path, names, n=3)
-        hint = f" Did you mean {', '.join(close)}?" if close else ""
-        raise ScenarioError(
-            f"unknown scenario '{name_or_path}': not a file and not a bundled scenario "
-            f"(bundled: {', '.join(names)}).{hint}")
-    return entry.read_text(), f"bundled:{name_or_path}"
+    entry = folder / f"{name}.yaml"
+    try:
+        found = "/" not in name and "\\" not in name and entry.is_file()
+    except OSError:
+        found = False
+    if found:
+        return decode_scenario_bytes(entry.read_bytes(), f"bundled:{name}"), f"bundled:{name}"
+    names = list(bundled_scenarios())
+    close = difflib.get_close_matches(name, names, n=3) if len(name) <= 100 else []
+    hint = f" Did you mean {', '.join(close)}?" if close else ""
+    raise ScenarioError(
+        f"unknown scenario '{_short(name)}': not a file and not a bundled scenario "
+        f"(bundled: {', '.join(names)}).{hint}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -113,6 +299,10 @@ def resolve_scenario_source(name_or_path: str) -> tuple[str, str]:
 # ---------------------------------------------------------------------------------------------
 def _hints(cls) -> dict[str, Any]:
     return typing.get_type_hints(cls, vars(sc))
+
+
+def _metas(cls) -> dict[str, Any]:
+    return {f.name: f.metadata for f in dc.fields(cls)}
 
 
 def _type_name(tp) -> str:
@@ -129,7 +319,38 @@ def _type_name(tp) -> str:
     return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(tp, str(tp))
 
 
-def _check_raw(value, tp, path: str, errors: list[str]) -> None:
+def _num(x) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+def _bounds(meta) -> tuple:
+    """(lower text, upper text) of the accepted range, e.g. ('[1e-05', '0.05]'); the tighter of
+    ``gt``/``min`` and of ``lt``/``max``."""
+    lo = hi = None
+    if "gt" in meta:
+        lo = f"({_num(meta['gt'])}"
+    if "min" in meta and ("gt" not in meta or meta["min"] > meta["gt"]):
+        lo = f"[{_num(meta['min'])}"
+    if "lt" in meta:
+        hi = f"{_num(meta['lt'])})"
+    if "max" in meta and ("lt" not in meta or meta["max"] < meta["lt"]):
+        hi = f"{_num(meta['max'])}]"
+    return lo, hi
+
+
+def _range_text(meta, unit: str = "") -> str:
+    """'accepted range [1e-05, 0.05] s: <why>' (or '' without bounds)."""
+    if meta is None:
+        return ""
+    lo, hi = _bounds(meta)
+    if lo is None and hi is None:
+        return ""
+    u = f" {unit}" if unit else ""
+    text = f"accepted range {lo or '(-inf'}, {hi or 'inf)'}{u}"
+    return text + (f": {meta['why']}" if meta.get("why") else "")
+
+
+def _check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
     origin = typing.get_origin(tp)
     if origin is typing.Union:
         args = typing.get_args(tp)
@@ -137,7 +358,7 @@ def _check_raw(value, tp, path: str, errors: list[str]) -> None:
             if value is None:
                 return
             rest = [a for a in args if a is not type(None)]
-            return _check_raw(value, rest[0] if len(rest) == 1 else typing.Union[tuple(rest)], path, errors)
+            return _check_raw(value, rest[0] if len(rest) == 1 else typing.Union[tuple(rest)], path, errors, meta)
         # Tagged union of dataclasses (Drake convention: untagged means the first variant).
         if not isinstance(value, dict):
             errors.append(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
@@ -145,37 +366,50 @@ def _check_raw(value, tp, path: str, errors: list[str]) -> None:
         tag = value.tag if isinstance(value, Tagged) else args[0].__name__
         match = [a for a in args if a.__name__ == tag]
         if not match:
-            close = difflib.get_close_matches(tag, [a.__name__ for a in args], n=1)
+            close = difflib.get_close_matches(tag, [a.__name__ for a in args], n=1) if len(tag) <= 100 else []
             hint = f" (did you mean !{close[0]}?)" if close else ""
-            errors.append(f"{path}: unknown type tag !{tag}{hint}; expected one of "
+            errors.append(f"{path}: unknown type tag !{_short(tag, 60)}{hint}; expected one of "
                           + ", ".join("!" + a.__name__ for a in args))
             return
-        return _check_raw(value, match[0], path, errors)
+        return _check_raw(value, match[0], path, errors, meta)
     if origin in (list, typing.List):
         if not isinstance(value, list):
             errors.append(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
             return
+        limit = (meta or {}).get("max_items")
+        if limit is not None and len(value) > limit:
+            errors.append(f"{path}: expected at most {limit:,} items, got {len(value):,}")
+            return
         (item_tp,) = typing.get_args(tp)
         for i, item in enumerate(value):
-            _check_raw(item, item_tp, f"{path}[{i}]", errors)
+            _check_raw(item, item_tp, f"{path}[{i}]", errors, meta)
         return
     if dc.is_dataclass(tp):
         if not isinstance(value, dict):
             errors.append(f"{path or '<top>'}: expected {_type_name(tp)}, got {_describe(value)}")
             return
         if isinstance(value, Tagged) and value.tag != tp.__name__:
-            errors.append(f"{path}: unknown type tag !{value.tag}; expected !{tp.__name__}")
+            errors.append(f"{path}: unknown type tag !{_short(value.tag, 60)}; expected !{tp.__name__}")
             return
         hints = _hints(tp)
+        metas = _metas(tp)
         for key, sub in value.items():
-            sub_path = f"{path}.{key}" if path else str(key)
+            name = _short(key, 60)
+            sub_path = f"{path}.{name}" if path else name
             if key not in hints:
-                close = difflib.get_close_matches(str(key), list(hints), n=1)
+                close = difflib.get_close_matches(str(key), list(hints), n=1) if len(str(key)) <= 100 else []
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
                 errors.append(f"{sub_path}: unknown field{hint}; {tp.__name__} has fields "
                               + ", ".join(hints))
                 continue
-            _check_raw(sub, hints[key], sub_path, errors)
+            _check_raw(sub, hints[key], sub_path, errors, metas.get(key))
+        return
+    if tp in (float, int) and (isinstance(value, BigNumber) or (
+            isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2**63)):
+        rng = _range_text(meta, (meta or {}).get("unit", ""))
+        got = _describe(value) if isinstance(value, BigNumber) else f"an integer of {len(str(abs(value)))} digits"
+        errors.append(f"{path}: expected {'an integer' if tp is int else 'a number'}"
+                      + (f" ({rng})" if rng else " of at most 18 digits") + f", got {got}")
         return
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -192,6 +426,13 @@ def _check_raw(value, tp, path: str, errors: list[str]) -> None:
     if tp is str:
         if not isinstance(value, str):
             errors.append(f"{path}: expected a string, got {_describe(value)}")
+            return
+        limit = (meta or {}).get("max_len", MAX_TEXT)
+        if len(value) > limit:
+            errors.append(f"{path}: expected a string of at most {limit:,} characters, got {len(value):,} "
+                          f"characters ('{_short(value, 40)}')")
+        elif "\x00" in value:
+            errors.append(f"{path}: the string contains a NUL character")
         return
 
 
@@ -218,14 +459,24 @@ def _for_drake(value, tp):
 
 def _describe(value) -> str:
     if isinstance(value, Tagged):
-        return f"a mapping tagged !{value.tag}"
+        return f"a mapping tagged !{_short(value.tag, 60)}"
     if isinstance(value, dict):
         return "a mapping"
     if isinstance(value, list):
         return f"a list of {len(value)} items"
     if value is None:
         return "nothing (null)"
-    return f"{type(value).__name__} {value!r}"
+    if isinstance(value, BigNumber):
+        return repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**18:
+        return f"an integer of {len(str(abs(value)))} digits"
+    if isinstance(value, str):
+        return f"str {_short(repr(value), 80)}"
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001 - only for the message
+        text = "?"
+    return f"{type(value).__name__} {_short(text, 80)}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -233,17 +484,49 @@ def _describe(value) -> str:
 # ---------------------------------------------------------------------------------------------
 def _check_number(x, meta: dict, path: str, unit: str, errors: list[str]) -> None:
     u = f" {unit}" if unit else ""
+    rng = _range_text(meta, unit)
+    tail = f" ({rng})" if rng else ""
     if isinstance(x, float) and not math.isfinite(x):
-        errors.append(f"{path}: must be finite, got {x}")
+        errors.append(f"{path}: must be a finite number, got {x}{tail}")
         return
     if "gt" in meta and not x > meta["gt"]:
-        errors.append(f"{path}: must be > {meta['gt']}{u}, got {x}")
-    if "min" in meta and not x >= meta["min"]:
-        errors.append(f"{path}: must be >= {meta['min']}{u}, got {x}")
+        errors.append(f"{path}: must be > {meta['gt']}{u}, got {x}{tail}")
+    elif "min" in meta and not x >= meta["min"]:
+        errors.append(f"{path}: must be >= {meta['min']}{u}, got {x}{tail}")
     if "lt" in meta and not x < meta["lt"]:
-        errors.append(f"{path}: must be < {meta['lt']}{u}, got {x}")
-    if "max" in meta and not x <= meta["max"]:
-        errors.append(f"{path}: must be <= {meta['max']}{u}, got {x}")
+        errors.append(f"{path}: must be < {meta['lt']}{u}, got {x}{tail}")
+    elif "max" in meta and not x <= meta["max"]:
+        errors.append(f"{path}: must be <= {meta['max']}{u}, got {x}{tail}")
+
+
+_IDENTIFIER = re.compile(r"\w[\w-]*")
+_FOLDER = re.compile(r"\w[\w.+-]*")
+
+
+def _check_text(value: str, f, path: str, errors: list[str]) -> None:
+    kind = f.metadata.get("text")
+    if kind == "identifier":
+        if value == "" and f.default == "":
+            return
+        if not _IDENTIFIER.fullmatch(value):
+            errors.append(f"{path}: must be a name of letters, digits, '_' and '-' (used in signal and column "
+                          f"names), got {_short(repr(value), 70)}")
+    elif kind == "folder":
+        if not _FOLDER.fullmatch(value) or ".." in value:
+            errors.append(f"{path}: must be a safe folder name (it names the results folder): 1-"
+                          f"{f.metadata.get('max_len', 100)} letters, digits, '_', '-', '+' and '.', starting with a "
+                          f"letter, digit or '_', without path separators or '..', got {_short(repr(value), 70)}")
+
+
+def _check_values(value, meta, path: str, unit: str, errors: list[str]) -> None:
+    """Range checks of a number or of every number in a (nested) list of numbers."""
+    if isinstance(value, bool):
+        return
+    if isinstance(value, (int, float)):
+        _check_number(value, meta, path, unit, errors)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_values(v, meta, f"{path}[{i}]", unit, errors)
 
 
 def _check_ranges(obj, path: str, errors: list[str]) -> None:
@@ -253,46 +536,136 @@ def _check_ranges(obj, path: str, errors: list[str]) -> None:
         return
     if not dc.is_dataclass(obj):
         return
+    before = len(errors)
     for f in dc.fields(obj):
         value = getattr(obj, f.name)
         p = f"{path}.{f.name}" if path else f.name
         meta = f.metadata
         unit = meta.get("unit", "")
         if "choices" in meta and value not in meta["choices"]:
-            errors.append(f"{p}: must be one of {meta['choices']}, got {value!r}")
+            errors.append(f"{p}: must be one of {meta['choices']}, got {_short(repr(value), 70)}")
         if "length" in meta and isinstance(value, list) and len(value) != meta["length"]:
             errors.append(f"{p}: expected {meta['length']} values, got {len(value)}")
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            _check_number(value, meta, p, unit, errors)
-        elif isinstance(value, list) and value and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-            for i, v in enumerate(value):
-                _check_number(v, meta, f"{p}[{i}]", unit, errors)
+        if isinstance(value, str):
+            _check_text(value, f, p, errors)
+        _check_values(value, meta, p, unit, errors)
         _check_ranges(value, p, errors)
     hook = getattr(obj, "validate", None)
-    if callable(hook):
+    if callable(hook) and len(errors) == before:  # cross-field checks need fields in range
         for msg in hook() or ():
             errors.append(f"{path + '.' if path else ''}{msg}")
 
 
-def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
-    names = [r.name for r in s.robots] + [a.name for a in s.actuators]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        errors.append(f"robots/actuators: names must be unique, repeated: {dup}")
-    for i, r in enumerate(s.robots):
-        if isinstance(r, sc.CapsuleRobot):
-            if r.length < r.diameter:
-                errors.append(f"robots[{i}].length: must be >= diameter ({r.diameter} m) for a capsule, got {r.length}")
-            if math.sqrt(sum(a * a for a in r.magnet_axis)) < 1e-12:
-                errors.append(f"robots[{i}].magnet_axis: must be a non-zero vector")
+def _norm(v) -> float:
+    return math.sqrt(sum(float(x) * float(x) for x in v))
+
+
+def _dist(a, b) -> float:
+    return math.sqrt(sum((float(x) - float(y)) ** 2 for x, y in zip(a, b)))
+
+
+def _sensor_positions(c: sc.SensorArrayConfig) -> list:
+    """World positions of a stationary array's sensors (as ``models.tracking.sensors``)."""
+    if c.layout == "points":
+        return [list(p) for p in c.positions]
+    if c.layout != "grid":
+        return []
+    cx, cy, z = c.center
+    xs = [cx + (i - 0.5 * (c.nx - 1)) * c.spacing for i in range(c.nx)]
+    ys = [cy + (j - 0.5 * (c.ny - 1)) * c.spacing for j in range(c.ny)]
+    return [[x, y, z] for y in ys for x in xs]
+
+
+def _sensor_count(c: sc.SensorArrayConfig) -> int:
+    if c.layout == "grid":
+        return c.nx * c.ny
+    return len(c.positions) if c.layout == "points" else len(c.beacon_positions)
+
+
+def _check_simulation(s: sc.Scenario, errors: list[str]) -> None:
+    sim = s.simulation
+    steps = sim.duration / sim.time_step
+    if steps > MAX_STEPS:
+        errors.append(f"simulation.duration: {sim.duration} s at time_step {sim.time_step} s is {steps:.3g} steps; "
+                      f"accepted at most {MAX_STEPS:.0e} (shorten the duration or raise the time step)")
+    if sim.duration < sim.time_step:
+        errors.append(f"simulation.duration: must be >= time_step ({sim.time_step} s), got {sim.duration}")
+    rows = sim.duration * sim.log_rate
+    if rows > MAX_LOG_ROWS:
+        errors.append(f"simulation.log_rate: {sim.log_rate} Hz over {sim.duration} s is {rows:.3g} rows of "
+                      f"timeseries.csv; accepted at most {MAX_LOG_ROWS:.0e}")
+    plant_rate = 1.0 / sim.time_step
+    if sim.control_rate > plant_rate * (1 + 1e-9):
+        errors.append(f"simulation.control_rate: must be <= 1 / time_step ({plant_rate:g} Hz), the plant's rate, "
+                      f"got {sim.control_rate}")
+    for i, c in enumerate(s.sensors):
+        if c.sample_rate > plant_rate * (1 + 1e-9):
+            errors.append(f"sensors[{i}].sample_rate: must be <= 1 / simulation.time_step ({plant_rate:g} Hz), "
+                          f"got {c.sample_rate}")
+
+
+def _check_robots(s: sc.Scenario, errors: list[str]) -> None:
+    if not s.robots and s.environment.anatomy == "none":
+        errors.append("robots: the scenario has no robot and no anatomy, so nothing to simulate; add a "
+                      "!CapsuleRobot or !ContinuumRobot to robots")
+    g_ref = max(_norm(s.simulation.gravity), 9.81)
+    caps = [(i, r) for i, r in enumerate(s.robots) if isinstance(r, sc.CapsuleRobot)]
+    for i, r in caps:
+        if r.length < r.diameter:
+            errors.append(f"robots[{i}].length: must be >= diameter ({r.diameter} m) for a capsule, got {r.length}")
+        if _norm(r.magnet_axis) < 1e-12:
+            errors.append(f"robots[{i}].magnet_axis: must be a non-zero vector")
+        I = r.inertia_diag
+        for k in range(3):
+            if I[k] > (I[(k + 1) % 3] + I[(k + 2) % 3]) * (1 + 1e-9):
+                errors.append(f"robots[{i}].inertia_diag: principal moments must satisfy the triangle inequality "
+                              f"(each <= the sum of the other two), got {list(I)}")
+                break
+        radius = 0.5 * r.diameter
+        volume = math.pi * radius**2 * max(r.length - r.diameter, 0.0) + 4.0 / 3.0 * math.pi * radius**3
+        buoyancy = r.buoyancy if r.buoyancy >= 0 else s.environment.fluid_density * _norm(s.simulation.gravity) * volume
+        weight = r.mass * g_ref
+        if buoyancy > 10.0 * weight:
+            what = "buoyancy" if r.buoyancy >= 0 else "buoyancy (from environment.fluid_density)"
+            errors.append(f"robots[{i}].buoyancy: {what} {buoyancy:.4g} N is {buoyancy / weight:.3g} times the "
+                          f"capsule's weight ({weight:.4g} N at {g_ref:g} m/s^2); accepted at most 10 times (the "
+                          "displaced fluid's weight: fluid over mean capsule density)")
+    for a_idx, (i, r) in enumerate(caps):
+        for j, q in caps[a_idx + 1:]:
+            d = _dist(r.initial_pose.position, q.initial_pose.position)
+            if d < 0.5 * (r.diameter + q.diameter):
+                errors.append(f"robots[{j}].initial_pose.position: capsule '{q.name}' overlaps capsule '{r.name}' "
+                              f"(centres {d:.4g} m apart, less than the sum of their radii "
+                              f"{0.5 * (r.diameter + q.diameter):.4g} m)")
+
+
+def _check_actuators(s: sc.Scenario, errors: list[str]) -> None:
+    caps = [r for r in s.robots if isinstance(r, sc.CapsuleRobot)]
+
+    def inside(point, what: str, path: str):
+        for r in caps:
+            d = _dist(point, r.initial_pose.position)
+            if d < 0.5 * r.diameter:
+                errors.append(f"{path}: the {what} is inside capsule '{r.name}' at its initial position ({d:.3g} m "
+                              f"from its centre, within its radius {0.5 * r.diameter:g} m): the dipole field is "
+                              "singular there")
+                return
+
     for i, a in enumerate(s.actuators):
         if isinstance(a, sc.ElectromagnetArray):
+            if not a.coils:
+                errors.append(f"actuators[{i}].coils: an electromagnet array needs at least one coil")
             if a.currents and len(a.currents) != len(a.coils):
                 errors.append(f"actuators[{i}].currents: expected {len(a.coils)} values (one per coil), got {len(a.currents)}")
+            named = [c.name for c in a.coils if c.name != "coil"]
+            dup = sorted({n for n in named if named.count(n) > 1})
+            if dup:
+                errors.append(f"actuators[{i}].coils: coil names must be unique, repeated: {dup}")
             for j, c in enumerate(a.coils):
-                if math.sqrt(sum(x * x for x in c.axis)) < 1e-12:
+                if _norm(c.axis) < 1e-12:
                     errors.append(f"actuators[{i}].coils[{j}].axis: must be a non-zero vector")
+                if c.model == "dipole":
+                    inside(c.center, "dipole-model coil's centre", f"actuators[{i}].coils[{j}].center")
         if isinstance(a, sc.HelmholtzMaxwellCoils):
             for fname in ("helmholtz_constants", "maxwell_constants"):
                 v = getattr(a, fname)
@@ -300,12 +673,26 @@ def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
                     errors.append(f"actuators[{i}].{fname}: expected 3 values (x, y, z) or none, got {len(v)}")
             if a.currents and len(a.currents) != 6:
                 errors.append(f"actuators[{i}].currents: expected 6 values [hx, hy, hz, mx, my, mz], got {len(a.currents)}")
+        if isinstance(a, sc.FixedPermanentMagnet):
+            inside(a.position, "magnet", f"actuators[{i}].position")
+        if isinstance(a, sc.RobotArmMagnet):
+            for fname in ("tool_axis", "moment_axis"):
+                v = getattr(a, fname)
+                if v and (len(v) != 3 or _norm(v) < 1e-12):
+                    errors.append(f"actuators[{i}].{fname}: expected a non-zero 3-vector, got {v}")
+
+
+def _check_trajectories(s: sc.Scenario, errors: list[str]) -> None:
     robot_names = [r.name for r in s.robots]
+    capsule_names = [r.name for r in s.robots if isinstance(r, sc.CapsuleRobot)]
     followed = []
     for i, t in enumerate(s.trajectories):
         name = t.robot or (robot_names[0] if robot_names else "")
         if name not in robot_names:
             errors.append(f"trajectories[{i}].robot: '{t.robot}' is not a robot name; robots are {robot_names}")
+        elif name not in capsule_names:
+            errors.append(f"trajectories[{i}].robot: '{name}' is a continuum robot; trajectories drive capsules "
+                          f"({capsule_names or 'none'}); continuum robots follow rod_control")
         elif name in followed:
             errors.append(f"trajectories[{i}].robot: robot '{name}' already has a trajectory")
         followed.append(name)
@@ -315,23 +702,144 @@ def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
             if len(w) != 3:
                 errors.append(f"trajectories[{i}].waypoints[{j}]: expected 3 values (x, y, z in m), got {len(w)}")
         for j, h in enumerate(t.headings):
-            if len(h) != 3 or math.sqrt(sum(x * x for x in h)) < 1e-12:
+            if len(h) != 3 or _norm(h) < 1e-12:
                 errors.append(f"trajectories[{i}].headings[{j}]: expected a non-zero 3-vector, got {h}")
         if len(t.headings) not in (0, 1) and len(t.headings) != len(t.waypoints):
             errors.append(f"trajectories[{i}].headings: give one heading or one per waypoint "
                           f"({len(t.waypoints)}), got {len(t.headings)}")
-    for i, a in enumerate(s.actuators):
-        if isinstance(a, sc.RobotArmMagnet):
-            for fname in ("tool_axis", "moment_axis"):
-                v = getattr(a, fname)
-                if v and (len(v) != 3 or math.sqrt(sum(x * x for x in v)) < 1e-12):
-                    errors.append(f"actuators[{i}].{fname}: expected a non-zero 3-vector, got {v}")
+
+
+def _check_sensors(s: sc.Scenario, errors: list[str]) -> None:
+    names = [c.name for c in s.sensors]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        errors.append(f"sensors: sensor array names must be unique, repeated: {dup}")
+    caps = [r for r in s.robots if isinstance(r, sc.CapsuleRobot)]
+    magnets = [(f"actuators[{i}] ('{a.name}')", a.position) for i, a in enumerate(s.actuators)
+               if isinstance(a, sc.FixedPermanentMagnet)]
+    for i, c in enumerate(s.sensors):
+        n = _sensor_count(c)
+        what = "beacons" if c.layout == "on_robot" else "sensors"
+        if n > MAX_SENSORS:
+            errors.append(f"sensors[{i}]: {n} {what}; accepted at most {MAX_SENSORS} per array")
+            continue
+        bad = [k for k in c.dead_sensors if k >= n]
+        if bad:
+            errors.append(f"sensors[{i}].dead_sensors: indices must be in [0, {n}) (the array has {n} {what}), "
+                          f"got {bad}")
+        elif n and len(set(c.dead_sensors)) >= n:
+            errors.append(f"sensors[{i}].dead_sensors: all {n} {what} are dead; at least one must read")
+        for k, p in enumerate(_sensor_positions(c)):
+            hit = next((r for r in caps if _dist(p, r.initial_pose.position) < 0.5 * r.diameter), None)
+            if hit is not None:
+                errors.append(f"sensors[{i}]: sensor {k} at {[round(float(x), 6) for x in p]} m is inside capsule "
+                              f"'{hit.name}' at its initial position: the magnet's field is singular there")
+                break
+            near = next((m for m in magnets if _dist(p, m[1]) < 1e-3), None)
+            if near is not None:
+                errors.append(f"sensors[{i}]: sensor {k} at {[round(float(x), 6) for x in p]} m is within 1 mm of "
+                              f"the magnet of {near[0]}: the dipole field is singular there")
+                break
+        if c.layout == "on_robot":
+            for k, b in enumerate(c.beacon_positions):
+                hit = next((r for r in caps if len(b) == 3 and _dist(b, r.initial_pose.position) < 0.5 * r.diameter),
+                           None)
+                if hit is not None:
+                    errors.append(f"sensors[{i}].beacon_positions[{k}]: the beacon is inside capsule '{hit.name}' "
+                                  "at its initial position (where the sensor is): its field is singular there")
+                    break
+
+
+def _check_estimator(s: sc.Scenario, errors: list[str]) -> None:
+    e = s.estimator
+    if e.kind == "none":
+        return
+    if not s.sensors:
+        errors.append(f"estimator.sensors: estimator '{e.kind}' needs at least one entry in 'sensors'")
+        return
+    names = [c.name for c in s.sensors]
+    cfg = next((c for c in s.sensors if c.name == e.sensors), None) if e.sensors else s.sensors[0]
+    if cfg is None:
+        errors.append(f"estimator.sensors: '{e.sensors}' is not a sensor array name; arrays are {names}")
+        return
+    idx = names.index(cfg.name)
+    robots = {r.name: r for r in s.robots}
+    robot = e.robot or (s.robots[0].name if s.robots else "")
+    if robot not in robots:
+        errors.append(f"estimator.robot: '{robot}' is not a robot name; robots are {list(robots)}")
+    elif cfg.layout == "on_robot" and not isinstance(robots[robot], sc.CapsuleRobot):
+        errors.append(f"estimator.robot: an on_robot sensor is carried by a capsule; '{robot}' is a continuum robot")
+    elif isinstance(robots[robot], sc.CapsuleRobot) and robots[robot].magnet_moment <= 0:
+        errors.append(f"estimator.robot: capsule '{robot}' has no magnet to track (magnet_moment 0)")
+    elif isinstance(robots[robot], sc.ContinuumRobot) and not (robots[robot].tip_magnet_moment > 0
+                                                                or robots[robot].magnets):
+        errors.append(f"estimator.robot: continuum robot '{robot}' has no magnet to track "
+                      "(tip_magnet_moment 0, no magnets)")
+    if cfg.noise_std <= 0:
+        errors.append(f"sensors[{idx}].noise_std: estimation needs a positive noise level, got {cfg.noise_std}")
+    if e.prior_position and len(e.prior_position) != 3:
+        errors.append(f"estimator.prior_position: expected 3 values (x, y, z in m) or none, got {len(e.prior_position)}")
+    if e.prior_direction and (len(e.prior_direction) != 3 or _norm(e.prior_direction) < 1e-12):
+        errors.append(f"estimator.prior_direction: expected a non-zero 3-vector or none, got {e.prior_direction}")
+
+
+def _check_rods(s: sc.Scenario, errors: list[str]) -> None:
+    rc = s.rod_control
+    rods = [r.name for r in s.robots if isinstance(r, sc.ContinuumRobot)]
+    from .environment import bundled_anatomy_names, bundled_target_names
+
+    if rc.anatomy and rc.anatomy not in bundled_anatomy_names():
+        errors.append(f"rod_control.anatomy: '{_short(rc.anatomy, 60)}' is not a bundled anatomy "
+                      f"({', '.join(bundled_anatomy_names())})")
+        return
+    if rc.kind == "none":
+        return
+    if not rods:
+        errors.append(f"rod_control.kind: '{rc.kind}' drives a continuum robot, but robots has none")
+        return
+    if rc.robot and rc.robot not in rods:
+        errors.append(f"rod_control.robot: '{rc.robot}' is not a continuum robot (continuum robots: {rods})")
+    coil_or_arm = [a.name for a in s.actuators if not isinstance(a, sc.FixedPermanentMagnet)]
+    if rc.actuator and rc.actuator not in coil_or_arm:
+        errors.append(f"rod_control.actuator: '{rc.actuator}' is not a coil actuator or arm magnet "
+                      f"(available: {coil_or_arm})")
+    anatomy = rc.anatomy or (s.environment.anatomy if s.environment.anatomy in bundled_anatomy_names() else "")
+    if not anatomy:
+        return
+    targets = bundled_target_names(anatomy)
+    for j, t in enumerate(rc.targets):
+        if t not in targets:
+            errors.append(f"rod_control.targets[{j}]: '{_short(t, 60)}' is not a target of {anatomy} "
+                          f"({', '.join(targets)})")
+    if rc.kind == "autonomous" and rc.path == "anatomy" and rc.path_target and rc.path_target not in targets:
+        errors.append(f"rod_control.path_target: '{_short(rc.path_target, 60)}' is not a target of {anatomy} "
+                      f"({', '.join(targets)})")
+
+
+def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
+    names = [r.name for r in s.robots] + [a.name for a in s.actuators]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        errors.append(f"robots/actuators: names must be unique, repeated: {dup}")
+    _check_simulation(s, errors)
+    _check_robots(s, errors)
+    _check_actuators(s, errors)
+    _check_trajectories(s, errors)
+    _check_sensors(s, errors)
+    _check_estimator(s, errors)
+    _check_rods(s, errors)
 
 
 # ---------------------------------------------------------------------------------------------
 # Overrides
 # ---------------------------------------------------------------------------------------------
+_MAX_OVERRIDE_PATH = 1000
+
+
 def _split_path(path: str) -> list:
+    if len(path) > _MAX_OVERRIDE_PATH:
+        raise ScenarioError(f"--set {_short(path, 60)}: the path is {len(path):,} characters long; expected a dotted "
+                            f"field path such as robots[0].mass")
     parts: list = []
     for token in path.replace("]", "").split("."):
         if not token:
@@ -340,8 +848,10 @@ def _split_path(path: str) -> list:
         if head:
             parts.append(head)
         for i in idx:
-            if not i.lstrip("-").isdigit():
-                raise ScenarioError(f"--set {path}: list index must be an integer, got '{i}'")
+            if not i.lstrip("-").isdigit() or not i.lstrip("-").isascii():
+                raise ScenarioError(f"--set {path}: list index must be an integer, got '{_short(i, 40)}'")
+            if len(i.lstrip("-")) > 9:
+                raise ScenarioError(f"--set {_short(path, 80)}: list index '{_short(i, 20)}' is too large")
             parts.append(int(i))
     return parts
 
@@ -349,14 +859,11 @@ def _split_path(path: str) -> list:
 def apply_override(tree: dict, assignment: str) -> None:
     """Apply one ``path.to.field=value`` (value parsed as YAML) to the raw tree in place."""
     if "=" not in assignment:
-        raise ScenarioError(f"--set '{assignment}': expected path.to.field=value")
+        raise ScenarioError(f"--set '{_short(assignment)}': expected path.to.field=value")
     path, text = assignment.split("=", 1)
     path = path.strip()
-    try:
-        value = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"--set {path}: cannot parse value '{text}': {exc}") from None
     parts = _split_path(path)
+    value = load_yaml_text(text, f"--set {_short(path, 80)}")
     node: Any = tree
     walked = ""
     for k, part in enumerate(parts):
@@ -388,12 +895,10 @@ def parse_scenario_text(text: str, label: str = "<string>", overrides: Iterable[
     """Parse and validate scenario YAML text; raise :class:`ScenarioError` naming ``label``."""
     from pydrake.common.yaml import yaml_load_typed
 
-    try:
-        tree = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{label}: not valid YAML: {exc}") from None
-    if tree is None:
-        tree = {}
+    tree = load_yaml_text(text, label)
+    if tree is None or (isinstance(tree, dict) and not tree):
+        raise ScenarioError(f"{label}: the scenario is empty: expected a mapping of scenario fields "
+                            "(name, simulation, robots, ...) with at least one robot")
     if not isinstance(tree, dict):
         raise ScenarioError(f"{label}: the top level must be a mapping of scenario fields, got {_describe(tree)}")
     for assignment in overrides:
@@ -405,9 +910,10 @@ def parse_scenario_text(text: str, label: str = "<string>", overrides: Iterable[
     try:
         scenario = yaml_load_typed(schema=sc.Scenario, data=dump_raw(_for_drake(tree, sc.Scenario)))
     except Exception as exc:  # Drake's own message, still with the file named
-        raise ScenarioError(f"{label}: {exc}") from None
+        raise ScenarioError(f"{label}: {_one_line(exc)}") from None
     _check_ranges(scenario, "", errors)
-    _check_cross(scenario, errors)
+    if not errors:  # the cross-field checks need every field in range
+        _check_cross(scenario, errors)
     if errors:
         raise ScenarioError(_format(label, errors))
     return scenario
@@ -446,5 +952,10 @@ def _to_tree(obj, tp):
 
 
 def _format(label: str, errors: list[str]) -> str:
-    head = f"{label}: {len(errors)} problem{'s' if len(errors) > 1 else ''} in the scenario:"
-    return head + "".join(f"\n  - {e}" for e in errors)
+    """One line for one problem; else a count and one line per problem (at most MAX_LISTED_PROBLEMS)."""
+    if len(errors) == 1:
+        return f"{label}: {errors[0]}"
+    head = f"{label}: {len(errors)} problems in the scenario:"
+    shown = errors[:MAX_LISTED_PROBLEMS]
+    more = len(errors) - len(shown)
+    return head + "".join(f"\n  - {e}" for e in shown) + (f"\n  - ... and {more} more" if more else "")

@@ -820,3 +820,111 @@ def test_bad_arguments():
         from magdrake.models.anatomy.meshing import extrude_shell
 
         extrude_shell(None, np.zeros((3, 3)), np.array([[0, 1, 2]]), np.full(3, -1), -1.0)
+
+
+# ----------------------------------------------------------------------------- the comparison itself
+def _write_obj(path, V, F):
+    with open(path, "w") as fh:
+        fh.writelines(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in V)
+        fh.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
+
+
+def _write_stl(path, V, F):
+    tri = V[F].astype("<f4")
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    rec = np.zeros(len(F), dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
+    rec["n"], rec["v"] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30), tri
+    Path(path).write_bytes(b"\0" * 80 + np.uint32(len(F)).tobytes() + rec.tobytes())
+
+
+def _retriangulate(V, F, rng, fraction=0.05, max_dihedral_deg=3.0):
+    """Another triangulation of the same surface, as another CPU's build gives: vertices and
+    faces renumbered and reordered, each face's corners rotated, and up to ``fraction`` of the
+    interior edges between nearly coplanar faces flipped to the other diagonal."""
+    F = F.copy()
+    edge_faces = {}
+    for k, (a, b, c) in enumerate(F):
+        for u, v in ((a, b), (b, c), (c, a)):
+            edge_faces.setdefault((u, v), []).append(k)
+    nrm = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    cos_max = np.cos(np.radians(max_dihedral_deg))
+    used, flips = np.zeros(len(F), bool), 0
+    existing = {tuple(sorted(e)) for e in edge_faces}
+    for (a, b), (f1,) in list(edge_faces.items()):
+        if flips >= fraction * len(F) / 2 or (b, a) not in edge_faces or len(edge_faces[(b, a)]) != 1:
+            continue
+        f2 = edge_faces[(b, a)][0]
+        if used[f1] or used[f2] or rng.random() > 0.3 or nrm[f1] @ nrm[f2] < cos_max:
+            continue
+        c = next(x for x in F[f1] if x not in (a, b))
+        d = next(x for x in F[f2] if x not in (a, b))
+        if tuple(sorted((c, d))) in existing:
+            continue
+        t1, t2 = np.array([a, d, c]), np.array([d, b, c])
+        n1 = np.cross(V[t1[1]] - V[t1[0]], V[t1[2]] - V[t1[0]])
+        n2 = np.cross(V[t2[1]] - V[t2[0]], V[t2[2]] - V[t2[0]])
+        if n1 @ nrm[f1] <= 0 or n2 @ nrm[f1] <= 0:  # the quad is not convex that way
+            continue
+        F[f1], F[f2] = t1, t2
+        used[f1] = used[f2] = True
+        existing.add(tuple(sorted((c, d))))
+        flips += 1
+    perm_v = rng.permutation(len(V))
+    inv = np.empty_like(perm_v)
+    inv[perm_v] = np.arange(len(V))
+    F2 = inv[F][rng.permutation(len(F))]
+    F2 = np.array([np.roll(f, int(r)) for f, r in zip(F2, rng.integers(0, 3, len(F2)))])
+    return V[perm_v], F2, flips
+
+
+def _copy_anatomy(name, dst):
+    dst.mkdir()
+    for p in ANAT_DIR.glob(f"{name}_*"):
+        shutil.copy(p, dst / p.name)
+    return dst
+
+
+def test_comparison_accepts_another_triangulation_and_catches_a_changed_anatomy(tmp_path):
+    """The regeneration check must not compare bytes, and must not be blind: a renumbered,
+    reordered surface with flipped diagonals (what another CPU gave: 80 of 5636 lines of the
+    phantom's lumen OBJ differed) describes the same anatomy; a lumen widened by one edge
+    length at one end, or a centerline shifted by 0.2 e, does not."""
+    name = "vascular_phantom"
+    rng = np.random.default_rng(11)
+    other = _copy_anatomy(name, tmp_path / "other")
+    Vw, Fw = read_obj(ANAT_DIR / f"{name}_wall.obj")
+    Vw2, Fw2, flips_w = _retriangulate(Vw, Fw, rng)
+    _write_obj(other / f"{name}_wall.obj", Vw2, Fw2)
+    _write_stl(other / f"{name}_wall.stl", Vw2, Fw2)
+    Vl, Fl = read_obj(ANAT_DIR / f"{name}_lumen.obj")
+    Vl2, Fl2, flips_l = _retriangulate(Vl, Fl, rng)
+    _write_obj(other / f"{name}_lumen.obj", Vl2, Fl2)
+    assert flips_w > 50 and flips_l > 20, (flips_w, flips_l)
+    for s in ("_wall.obj", "_wall.stl", "_lumen.obj"):
+        assert not filecmp.cmp(ANAT_DIR / f"{name}{s}", other / f"{name}{s}", shallow=False)
+    problems, figures = compare_anatomy_files(ANAT_DIR, other, name)
+    assert not problems, problems
+    assert figures["lumen_obj"]["hausdorff_e"] < 0.2
+
+    # the lumen widened by one mean edge length near its first opening: Hausdorff and volume
+    wide = _copy_anatomy(name, tmp_path / "wide")
+    e = figures["lumen_obj"]["mean_edge_m"]
+    Vc = Vl.copy()
+    end = Vc[np.argmin(Vc[:, 0])]
+    near = np.linalg.norm(Vc - end, axis=1) < 0.015
+    radial = Vc[near] - Vc[near].mean(axis=0)
+    radial[:, 0] = 0.0
+    Vc[near] += e * radial / np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-12)
+    _write_obj(wide / f"{name}_lumen.obj", Vc, Fl)
+    problems, _ = compare_anatomy_files(ANAT_DIR, wide, name)
+    assert any(p.startswith("lumen_obj: Hausdorff distance") for p in problems), problems
+
+    # the centerline shifted sideways by 0.2 e
+    shifted = _copy_anatomy(name, tmp_path / "shifted")
+    c = np.loadtxt(ANAT_DIR / f"{name}_centerline.csv", delimiter=",", skiprows=1)
+    c[:, 1] += 0.2 * e
+    header = (ANAT_DIR / f"{name}_centerline.csv").read_text().splitlines()[0]
+    np.savetxt(shifted / f"{name}_centerline.csv", c, delimiter=",", header=header, comments="", fmt="%.9g")
+    problems, _ = compare_anatomy_files(ANAT_DIR, shifted, name)
+    assert any(p.startswith("centerline") for p in problems), problems

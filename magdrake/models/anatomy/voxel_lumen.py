@@ -45,11 +45,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
 import time
 
 import numpy as np
 
-from .inspect import boundary_loops, count_components, edge_face_counts
+from .mesh_queries import boundary_loops, count_components, edge_face_counts
 from .io import MeshError
 
 __all__ = [
@@ -228,7 +229,7 @@ def smallest_voxel_size(bmin, bmax, max_voxels: float) -> float:
     lo, hi = ext * 1e-9, ext
     for _ in range(100):
         mid = np.sqrt(lo * hi)
-        if float(np.prod(_grid_shape(bmin, bmax, mid))) > max_voxels:
+        if float(math.prod(_grid_shape(bmin, bmax, mid))) > max_voxels:  # exact: no int64 overflow
             lo = mid
         else:
             hi = mid
@@ -524,7 +525,7 @@ def lumen_voxels(mesh, *, voxel_size=None, lumen="auto", max_voxels=6_000_000, s
             )
         limit = MAX_GRID_FACTOR * max_voxels
         shape = _grid_shape(bmin, bmax, pitch)
-        n_vox = float(np.prod(shape))
+        n_vox = float(math.prod(shape))  # Python ints: np.prod would overflow int64 for tiny voxels
         if n_vox > limit:
             h_min = smallest_voxel_size(bmin, bmax, limit)
             h_sug = float(f"{h_min * 1.01:.2g}")

@@ -19,17 +19,12 @@ from pathlib import Path
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import bundled_scenarios, load_scenario
 
-try:  # the CPU clock around Simulator.AdvanceTo, shared with the breakdown benchmark
-    from step_breakdown import CpuClock
+try:  # the scenario lists and the CPU clock around Simulator.AdvanceTo, shared with step_breakdown.py
+    from bench_common import CAPSULE_SCENARIOS, ROD_SCENARIOS, CpuClock
 except ImportError:  # pragma: no cover - run from elsewhere
-    CpuClock = None
+    from benchmarks.bench_common import CAPSULE_SCENARIOS, ROD_SCENARIOS, CpuClock
 
 GOAL_RTF = 5.0
-
-CAPSULE_SCENARIOS = ["demo_capsule_helmholtz", "validation2_capsule_hm_coils", "capsule_em_hover",
-                     "case3_single_arm", "case3_dual_arm", "case3_dual_arm_two_capsules", "case3_dual_arm_tracking"]
-ROD_SCENARIOS = ["validation1_phantom", "case1_bronchoscopy_basic", "case1_bronchoscopy_design1",
-                 "case1_bronchoscopy_design2"]
 
 
 def main(argv=None) -> int:

@@ -53,16 +53,14 @@ from pydrake.systems.framework import InputPort, LeafSystem
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import bundled_scenarios, load_scenario
 
-_CAPSULE_SCENARIOS = ["demo_capsule_helmholtz", "validation2_capsule_hm_coils", "capsule_em_hover",
-                      "case3_single_arm", "case3_dual_arm", "case3_dual_arm_two_capsules", "case3_dual_arm_tracking"]
+try:  # the scenario lists and the CPU clock, shared with scenarios.py
+    from bench_common import CAPSULE_SCENARIOS, CpuClock
+except ImportError:  # pragma: no cover - run from elsewhere
+    from benchmarks.bench_common import CAPSULE_SCENARIOS, CpuClock
 
 
 def capsule_scenarios() -> list[str]:
-    """The capsule scenarios of benchmarks/scenarios.py (imported lazily: it imports this module)."""
-    try:
-        from scenarios import CAPSULE_SCENARIOS
-    except ImportError:  # pragma: no cover - run from elsewhere
-        return list(_CAPSULE_SCENARIOS)
+    """The capsule scenarios of the scenario benchmark (bench_common.CAPSULE_SCENARIOS)."""
     return list(CAPSULE_SCENARIOS)
 
 
@@ -200,28 +198,6 @@ class Instrument:
     def __exit__(self, *exc):
         for cls, name, orig in reversed(self._saved):
             setattr(cls, name, orig)
-        return False
-
-
-class CpuClock:
-    """Context manager: process CPU seconds spent inside Simulator.AdvanceTo (``.cpu``)."""
-
-    def __enter__(self):
-        self.cpu = 0.0
-        self._orig = orig = Simulator.AdvanceTo
-
-        def advance(sim, t_end):
-            c0 = time.process_time()
-            try:
-                return orig(sim, t_end)
-            finally:
-                self.cpu += time.process_time() - c0
-
-        Simulator.AdvanceTo = advance
-        return self
-
-    def __exit__(self, *exc):
-        Simulator.AdvanceTo = self._orig
         return False
 
 

@@ -35,7 +35,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from . import scenario as sc
 from .models.field_sources import DipoleSource
-from .plant.capsule import CapsuleHandle, add_capsule, capsule_buoyancy, contact_properties, pose_to_transform
+from .models.vectors import unit_vector
+from .plant.capsule import CapsuleHandle, CapsuleSpec, add_capsule, capsule_buoyancy, contact_properties, pose_to_transform
 from .systems.csv_logger import CsvLogger
 from .systems.magnetic_wrench import MagneticWrench, RobotMagnet, SourceBinding
 from .systems.robot_pose import RobotPoses
@@ -89,14 +90,6 @@ class Simulation:
     arms: dict = field(default_factory=dict)          # actuator name -> UR5Handle
     arm_q0: dict = field(default_factory=dict)        # actuator name -> initial joints (rad)
     handles: dict = field(default_factory=dict)
-
-
-def _unit(v, what: str) -> np.ndarray:
-    v = np.asarray(v, float)
-    n = np.linalg.norm(v)
-    if not n > 0:
-        raise BuildError(f"{what}: must be a non-zero vector, got {v.tolist()}")
-    return v / n
 
 
 def _add_environment(plant, env: sc.EnvironmentConfig) -> list:
@@ -155,12 +148,12 @@ def _trajectory_model(i: int, t: sc.TrajectoryConfig, h: CapsuleHandle):
     from .models import trajectory as tr
 
     X0 = pose_to_transform(h.config.initial_pose)
-    heading0 = X0.rotation().matrix() @ _unit(h.moment_B, f"robots.{h.name}.magnet_axis")
+    heading0 = X0.rotation().matrix() @ unit_vector(h.moment_B, f"robots.{h.name}.magnet_axis", error=BuildError)
     path = f"trajectories[{i}]"
     try:
         if t.kind == "hold":
             p = np.asarray(t.waypoints[0], float) if t.waypoints else X0.translation()
-            d = _unit(t.headings[0], f"{path}.headings[0]") if t.headings else heading0
+            d = unit_vector(t.headings[0], f"{path}.headings[0]", error=BuildError) if t.headings else heading0
             return ConstantPose(p, d)
         headings = None
         mode = t.heading_mode
@@ -254,7 +247,7 @@ def _add_tracking(builder, plant, s: sc.Scenario, robots, magnets, bindings, eve
         h = robots[robot]
         X0 = pose_to_transform(h.config.initial_pose)
         p_init = X0.translation()
-        d_init = X0.rotation().matrix() @ _unit(h.moment_B, f"robots.{robot}.magnet_axis")
+        d_init = X0.rotation().matrix() @ unit_vector(h.moment_B, f"robots.{robot}.magnet_axis", error=BuildError)
         m = float(np.linalg.norm(h.moment_B))
     else:
         from .rod_builder import tracked_magnet
@@ -264,7 +257,7 @@ def _add_tracking(builder, plant, s: sc.Scenario, robots, magnets, bindings, eve
         except ValueError as exc:
             raise BuildError(f"estimator.robot: {exc}") from None
     p0 = np.asarray(e.prior_position, float) if e.prior_position else p_init
-    d0 = _unit(e.prior_direction, "estimator.prior_direction") if e.prior_direction else d_init
+    d0 = unit_vector(e.prior_direction, "estimator.prior_direction", error=BuildError) if e.prior_direction else d_init
     if e.kind == "ekf":
         x0, P0 = dipole_prior(p0, d0, position_std=e.prior_position_std, velocity_std=0.01,
                               direction_std=np.radians(e.prior_direction_std_deg))
@@ -304,9 +297,13 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None) 
     robots: dict[str, CapsuleHandle] = {}
     for r in s.robots:
         if isinstance(r, sc.CapsuleRobot):
-            robots[r.name] = add_capsule(plant, r, friction=s.environment.friction,
+            spec = CapsuleSpec(name=r.name, mass=r.mass, inertia_diag=tuple(r.inertia_diag), diameter=r.diameter,
+                               length=r.length, magnet_moment=r.magnet_moment, magnet_axis=tuple(r.magnet_axis),
+                               buoyancy=r.buoyancy)
+            robots[r.name] = add_capsule(plant, spec, friction=s.environment.friction,
                                          stiffness=s.environment.contact_stiffness,
                                          dissipation=s.environment.hunt_crossley_dissipation)
+            robots[r.name].config = r
     rod_setup = None
     if any(isinstance(r, sc.ContinuumRobot) for r in s.robots):
         from . import rod_builder  # continuum robots: plant, control and logging hooks
@@ -428,7 +425,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None) 
         from .systems.robot_pose import RobotPoses as _RP
 
         ctrl_caps = [robots[n] for n in controlled]
-        buoy = [capsule_buoyancy(h.config, s.environment.fluid_density, np.linalg.norm(gravity)) for h in ctrl_caps]
+        buoy = [capsule_buoyancy(h.spec, s.environment.fluid_density, np.linalg.norm(gravity)) for h in ctrl_caps]
         ctrl = builder.AddSystem(CapsulePositionController(
             controlled, [h.config.mass for h in ctrl_caps], buoy, gravity, kp=np.asarray(c.kp), ki=np.asarray(c.ki),
             kd=np.asarray(c.kd), period=period, max_force=c.max_force, feedforward=c.gravity_feedforward,

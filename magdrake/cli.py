@@ -47,10 +47,10 @@ def _cmd_check(args) -> int:
     initial conditions and evaluate the initial state once (no simulation): a scenario that
     passes ``check`` builds in ``run``.  Build errors exit 2 naming the field."""
     from .builder import BuildError, check_build
-    from .scenario_io import _short, load_scenario
+    from .scenario_io import load_scenario, short_text
 
     s = load_scenario(args.scenario, _overrides(args))
-    label = _short(args.scenario, 300)
+    label = short_text(args.scenario, 300)
     rc = s.rod_control
     meshcat = None
     if s.outputs.meshcat or s.outputs.replay or (rc.kind == "teleoperation" and rc.input == "keyboard"):
@@ -229,7 +229,7 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from .analysis.run_data import export_run
+    from .analysis.export import export_run
 
     files = export_run(args.run_dir, format=args.format, out=args.out)
     for name, path in files.items():

@@ -35,7 +35,7 @@ ANGLE_DEG = dict(min=-360.0, max=360.0, why="at most one turn either way")
 NAME = dict(text="identifier", max_len=64)
 
 
-def _f(default, unit: str = "", doc: str = "", **checks):
+def config_field(default, unit: str = "", doc: str = "", **checks):
     """A dataclass field with a default value and validation metadata (``unit``, ``doc``,
     ``min``/``max``/``gt``/``lt``, ``why``, ``choices``, ``length``, ``max_items``, ``max_len``,
     ``text``) read by ``scenario_io``."""

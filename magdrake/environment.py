@@ -29,190 +29,20 @@ The catheter part outside the body (behind the anatomy's entry point) is locked 
 """
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .environment_anatomy import (CONTACT_METHODS, SPECIAL, bundled_anatomy_names, bundled_target_names,
+                                  check_environment, contact_method, load_environment_anatomy, resolve_mesh_file)
 from .models.anatomy import io as mesh_io
-from .models.anatomy.procedural import ANATOMY_NAMES, Anatomy, bundled_anatomy_dir, load_bundled_anatomy
+from .models.anatomy.procedural import Anatomy
 
+# Loading and load-time checks live in magdrake.environment_anatomy (the config layer uses them);
+# they are re-exported here with the plant side.
 __all__ = ["SPECIAL", "CONTACT_METHODS", "EnvironmentSetup", "resolve_mesh_file", "load_environment_anatomy",
            "check_environment", "contact_method", "add_environment_anatomy", "bundled_anatomy_names",
            "bundled_target_names"]
-
-SPECIAL = ("none", "floor")
-CONTACT_METHODS = ("auto", "hydroelastic_tissue", "hydroelastic_wall", "wall_boxes")
-_MESH_EXTENSIONS = mesh_io.SURFACE_EXTENSIONS + mesh_io.VOLUME_EXTENSIONS
-
-
-def resolve_mesh_file(name: str) -> Path:
-    """The mesh file ``name``: absolute, relative to the working directory, or in ``anatomies/``."""
-    p = Path(name).expanduser()
-    if p.is_absolute() or p.is_file():
-        return p
-    q = bundled_anatomy_dir() / p
-    return q if q.is_file() else p
-
-
-def bundled_anatomy_names() -> tuple:
-    """Names of the bundled anatomies (``anatomies/<name>_meta.json``)."""
-    return tuple(ANATOMY_NAMES)
-
-
-@functools.lru_cache(maxsize=16)
-def bundled_target_names(name: str) -> tuple:
-    """Sorted target names of bundled anatomy ``name``, read from its metadata file only (cheap:
-    the load-time checks of ``rod_control.targets`` / ``path_target`` need no mesh)."""
-    import json
-
-    meta = json.loads((bundled_anatomy_dir() / f"{name}_meta.json").read_text())
-    return tuple(sorted(meta.get("targets", {})))
-
-
-def _is_mesh_name(name: str) -> bool:
-    return Path(name).suffix.lower() in _MESH_EXTENSIONS
-
-
-def _scaled(a: Anatomy, s: float) -> Anatomy:
-    """Anatomy ``a`` with every length multiplied by ``s`` (centerline, radii, targets, wall)."""
-    if s == 1.0:
-        return a
-    from copy import deepcopy
-
-    b = deepcopy(a)
-    for k in ("wall_vertices", "lumen_vertices", "tet_vertices"):
-        setattr(b, k, getattr(a, k) * s)
-    for br in b.branches:
-        br.points, br.radii = br.points * s, br.radii * s
-    for t in b.targets.values():
-        t.position = np.asarray(t.position) * s
-    for e in b.entry_points.values():
-        e.position = np.asarray(e.position) * s
-    params = dict(b.params)
-    if params.get("wall_thickness"):
-        params["wall_thickness"] = float(params["wall_thickness"]) * s
-    b.params = params
-    return b
-
-
-@functools.lru_cache(maxsize=8)
-def _load_cached(anatomy: str, volume: str, unit: str, scale: float, soft: bool, refine: bool,
-                 mtimes: tuple) -> Anatomy:
-    if anatomy in ANATOMY_NAMES:
-        return _scaled(load_bundled_anatomy(anatomy), scale * mesh_io.unit_factor(unit))
-    path = resolve_mesh_file(anatomy)
-    wall_v = wall_f = tet_v = tets = np.zeros((0, 3))
-    info: dict = {"source": str(path)}
-    if path.suffix.lower() in mesh_io.SURFACE_EXTENSIONS:
-        mesh = mesh_io.load_surface(path, scale=scale, unit=unit)
-        wall_v, wall_f = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
-        info["merged_vertices"] = int(mesh.metadata.get("merged_vertices", 0))
-        info["watertight"] = bool(mesh.is_watertight)
-    if path.suffix.lower() in mesh_io.VOLUME_EXTENSIONS or volume:
-        vpath = path if not volume else resolve_mesh_file(volume)
-        tet_v, tets = mesh_io.load_volume(vpath, scale=scale, unit=unit, soft=soft and not refine)
-        if refine:
-            tet_v, tets, n_new = mesh_io.refine_volume_for_soft(tet_v, tets)
-            info["refined_new_vertices"] = int(n_new)
-            if soft:
-                mesh_io.check_soft_volume(tet_v, tets, source=str(vpath))
-        if len(wall_f) == 0:  # the volume's boundary is the wall surface
-            wall_f = mesh_io.tet_boundary_faces(tets)
-            used = np.unique(wall_f)
-            remap = -np.ones(len(tet_v), np.int64)
-            remap[used] = np.arange(len(used))
-            wall_v, wall_f = tet_v[used], remap[wall_f]
-    return Anatomy(name=path.stem, params={}, wall_vertices=wall_v, wall_faces=np.asarray(wall_f, np.int64),
-                   lumen_vertices=np.zeros((0, 3)), lumen_faces=np.zeros((0, 3), np.int64),
-                   tet_vertices=np.asarray(tet_v, float).reshape(-1, 3), tets=np.asarray(tets, np.int64).reshape(-1, 4),
-                   branches=[], targets={}, entry_points={}, info=info)
-
-
-def load_environment_anatomy(env) -> Anatomy | None:
-    """The anatomy of ``env`` (an EnvironmentConfig) in metres, in its own frame; None for none/floor.
-
-    Raises ValueError / FileNotFoundError naming the file and what is wrong (see
-    :func:`magdrake.models.anatomy.io.load_surface` and ``load_volume``).
-    """
-    if env.anatomy in SPECIAL:
-        return None
-    soft = env.model == "soft"
-    names = [env.anatomy] + ([env.volume] if env.volume else [])
-    mtimes = tuple(resolve_mesh_file(n).stat().st_mtime if _is_mesh_name(n) and resolve_mesh_file(n).is_file() else 0.0
-                   for n in names)
-    return _load_cached(env.anatomy, env.volume, env.unit, float(env.scale), soft, bool(env.refine_volume), mtimes)
-
-
-def contact_method(env, anatomy: Anatomy) -> str:
-    """The contact method ``env.contact_method`` resolves to (auto: by ``env.model``)."""
-    if env.contact_method != "auto":
-        return env.contact_method
-    return "hydroelastic_tissue" if env.model == "soft" else "hydroelastic_wall"
-
-
-def check_environment(env) -> list[str]:
-    """Load-time checks of ``environment`` (messages without the ``environment.`` prefix)."""
-    try:
-        return _check_environment(env)
-    except OSError as exc:  # e.g. a path component longer than the file system allows
-        name = env.volume if env.volume and str(exc.filename or "").endswith(str(env.volume)) else env.anatomy
-        field_ = "volume" if name is env.volume and env.volume else "anatomy"
-        shown = name if len(name) <= 80 else f"{name[:80]}... ({len(name)} characters)"
-        return [f"{field_}: cannot read '{shown}': {exc.strerror or exc}"]
-
-
-def _check_environment(env) -> list[str]:
-    out = []
-    a = env.anatomy
-    if a in SPECIAL:
-        if env.volume:
-            out.append(f"volume: a tissue volume needs a mesh anatomy, but anatomy is '{a}'")
-        return out
-    if a not in ANATOMY_NAMES and not _is_mesh_name(a):
-        import difflib
-
-        close = difflib.get_close_matches(a, list(SPECIAL) + list(ANATOMY_NAMES), n=1)
-        out.append(f"anatomy: '{a}' is not 'none', 'floor', a bundled anatomy ({', '.join(ANATOMY_NAMES)}) "
-                   f"or a mesh file ({', '.join(_MESH_EXTENSIONS)})" + (f"; did you mean '{close[0]}'?" if close else ""))
-        return out
-    if a not in ANATOMY_NAMES and not resolve_mesh_file(a).is_file():
-        out.append(f"anatomy: mesh file '{a}' not found (looked in the working directory and in {bundled_anatomy_dir()})")
-        return out
-    if env.volume:
-        if Path(env.volume).suffix.lower() not in mesh_io.VOLUME_EXTENSIONS:
-            out.append(f"volume: '{env.volume}' is not a tetrahedral volume file ({', '.join(mesh_io.VOLUME_EXTENSIONS)})")
-            return out
-        if not resolve_mesh_file(env.volume).is_file():
-            out.append(f"volume: file '{env.volume}' not found")
-            return out
-    try:
-        anat = load_environment_anatomy(env)
-    except (ValueError, FileNotFoundError) as exc:
-        field_ = "volume" if env.volume and str(resolve_mesh_file(env.volume)) in str(exc) else "anatomy"
-        hint = " (or set environment.refine_volume: true)" if "no interior vertices" in str(exc) else ""
-        out.append(f"{field_}: {exc}{hint}")
-        return out
-    method = contact_method(env, anat)
-    if env.model == "soft" and len(anat.tets) == 0:
-        out.append(f"model: 'soft' needs a tissue volume, but '{a}' is a surface; give environment.volume "
-                   f"(a {'/'.join(mesh_io.VOLUME_EXTENSIONS)} file) or use model 'rigid'")
-    if method == "hydroelastic_tissue" and env.model != "soft":
-        out.append("contact_method: 'hydroelastic_tissue' is the soft model; set model 'soft'")
-    if method in ("hydroelastic_wall", "wall_boxes") and env.model == "soft":
-        out.append(f"contact_method: '{method}' is a rigid-wall model; set model 'rigid' or contact_method 'auto'")
-    if method == "wall_boxes":
-        if not anat.branches:
-            out.append("contact_method: 'wall_boxes' needs an exact centerline (a bundled tubular anatomy)")
-        if not env.fixed:
-            out.append("contact_method: 'wall_boxes' needs a fixed anatomy (fixed: true)")
-    if method == "hydroelastic_wall" and len(anat.wall_faces) == 0:
-        out.append(f"anatomy: '{a}' has no wall surface for the rigid model")
-    if env.entry and env.entry not in anat.entry_points:
-        out.append(f"entry: '{env.entry}' is not an entry point of '{a}' "
-                   f"({', '.join(sorted(anat.entry_points)) or 'it has none'})")
-    return out
 
 
 @dataclass
@@ -296,7 +126,7 @@ def add_environment_anatomy(plant, scene_graph, env, *, rods: dict, capsules: di
     from pydrake.math import RigidTransform
     from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 
-    from .plant.anatomy_contact import ContactMaterial, SheathLock, _material_props, _obj_text, add_anatomy_contact
+    from .plant.anatomy_contact import ContactMaterial, SheathLock, material_proximity_properties, obj_text, add_anatomy_contact
     from .plant.capsule import pose_to_transform
 
     anat = load_environment_anatomy(env)
@@ -323,7 +153,7 @@ def add_environment_anatomy(plant, scene_graph, env, *, rods: dict, capsules: di
                              geometry_ids=list(contact.geometry_ids))
     # Visual: the wall surface, translucent.
     if len(anat.wall_faces):
-        mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(_obj_text(anat.wall_vertices, anat.wall_faces), ".obj",
+        mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(obj_text(anat.wall_vertices, anat.wall_faces), ".obj",
                                                       f"{anat.name}_wall_visual.obj")))
         plant.RegisterVisualGeometry(body if body is not None else plant.world_body(),
                                      RigidTransform() if body is not None else X_WA, mesh,
@@ -332,7 +162,7 @@ def add_environment_anatomy(plant, scene_graph, env, *, rods: dict, capsules: di
         # A table under the free anatomy: a rigid half-space at its lowest point.
         zmin = float(np.min((np.asarray(anat.wall_vertices if len(anat.wall_vertices) else anat.tet_vertices)
                              @ X_WA.rotation().matrix().T)[:, 2]) + X_WA.translation()[2])
-        props = _material_props(m, plant.time_step(), stiffness=env.contact_stiffness)
+        props = material_proximity_properties(m, plant.time_step(), stiffness=env.contact_stiffness)
         AddRigidHydroelasticProperties(1.0, props)
         setup.geometry_ids.append(plant.RegisterCollisionGeometry(
             plant.world_body(), RigidTransform([0.0, 0.0, zmin]), HalfSpace(), "anatomy_table", props))

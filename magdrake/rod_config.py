@@ -17,7 +17,8 @@ import math
 from dataclasses import dataclass
 from typing import List
 
-from .config_fields import ANGLE_DEG, DIRECTION, POSITION, _f
+from .config_fields import ANGLE_DEG, DIRECTION, POSITION
+from .config_fields import config_field as _f
 
 
 
@@ -183,7 +184,7 @@ class RodControlConfig:
             if not self.replay_file:
                 out.append("replay_file: input 'replay' needs a command CSV file")
             else:
-                from .systems.rod_control import CommandFileError, read_command_file, resolve_command_file
+                from .models.rod_commands import CommandFileError, read_command_file, resolve_command_file
 
                 try:
                     table = read_command_file(resolve_command_file(self.replay_file))

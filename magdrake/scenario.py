@@ -21,7 +21,8 @@ import dataclasses as dc
 from dataclasses import dataclass, field
 from typing import List, Union
 
-from .config_fields import ANGLE_DEG, DIRECTION, NAME, OFFSET, POSITION, _f
+from .config_fields import ANGLE_DEG, DIRECTION, NAME, OFFSET, POSITION
+from .config_fields import config_field as _f
 from .rod_config import RodControlConfig
 
 
@@ -106,7 +107,7 @@ class EnvironmentConfig:
                              "a soft (compliant) volume needs")
 
     def validate(self):
-        from .environment import check_environment
+        from .environment_anatomy import check_environment
 
         return check_environment(self)
 

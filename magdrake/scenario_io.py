@@ -53,7 +53,7 @@ class ScenarioError(ValueError):
     """A scenario file or override is invalid.  The message names file, field and expectation."""
 
 
-def _short(text, n: int = 80) -> str:
+def short_text(text, n: int = 80) -> str:
     """``text`` cut to ``n`` characters for a message, with its length when cut."""
     text = str(text)
     return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
@@ -61,7 +61,7 @@ def _short(text, n: int = 80) -> str:
 
 def _one_line(exc) -> str:
     """An exception's message on one line (PyYAML's span several, with a context snippet)."""
-    return _short(" ".join(str(exc).split()), 400)
+    return short_text(" ".join(str(exc).split()), 400)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -86,7 +86,7 @@ class BigNumber:
         return f"a {self.digits}-digit integer"
 
 
-class _Loader(yaml.SafeLoader):
+class ScenarioLoader(yaml.SafeLoader):
     pass
 
 
@@ -104,13 +104,13 @@ def _construct_int(loader, node):
     return yaml.SafeLoader.construct_yaml_int(loader, node)
 
 
-_Loader.add_multi_constructor("!", _construct_tagged)
-_Loader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+ScenarioLoader.add_multi_constructor("!", _construct_tagged)
+ScenarioLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 # A date-like scalar (2024-01-31) stays a string: no scenario field is a date, and an invalid
 # date (2024-13-45) would otherwise fail with a bare ValueError.
-_Loader.add_constructor("tag:yaml.org,2002:timestamp", yaml.SafeLoader.construct_yaml_str)
+ScenarioLoader.add_constructor("tag:yaml.org,2002:timestamp", yaml.SafeLoader.construct_yaml_str)
 # YAML 1.1 (PyYAML) reads 1e-3 as a string; scenario authors mean a number (as YAML 1.2 does).
-_Loader.add_implicit_resolver(
+ScenarioLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
                     |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
@@ -190,7 +190,7 @@ def load_yaml_text(text: str, label: str):
                             f"{MAX_FILE_BYTES // 2**20} MB")
     loader = None
     try:
-        loader = _Loader(text)  # the reader rejects control characters here
+        loader = ScenarioLoader(text)  # the reader rejects control characters here
         node = loader.get_single_node()
         if node is None:
             return None
@@ -219,7 +219,7 @@ def bundled_scenarios() -> dict[str, str]:
     folder = resources.files("magdrake.scenarios")
     for entry in sorted(folder.iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".yaml"):
-            raw = yaml.load(entry.read_text(), Loader=_Loader) or {}
+            raw = yaml.load(entry.read_text(), Loader=ScenarioLoader) or {}
             out[entry.name[:-5]] = str(raw.get("description", "")).strip()
     return out
 
@@ -265,12 +265,12 @@ def resolve_scenario_source(name_or_path: str) -> tuple[str, str]:
     if not name.strip():
         raise ScenarioError("scenario: empty name; give a bundled scenario name (magdrake list) or a YAML file path")
     if "\x00" in name:
-        raise ScenarioError(f"scenario '{_short(name.replace(chr(0), '?'))}': the name contains a NUL character")
+        raise ScenarioError(f"scenario '{short_text(name.replace(chr(0), '?'))}': the name contains a NUL character")
     if len(name) > MAX_SOURCE_CHARS:
-        raise ScenarioError(f"scenario name or path '{_short(name, 60)}' is too long ({len(name):,} characters); "
+        raise ScenarioError(f"scenario name or path '{short_text(name, 60)}' is too long ({len(name):,} characters); "
                             f"expected a bundled scenario name or a file path of at most {MAX_SOURCE_CHARS} characters")
     path = Path(name)
-    shown = _short(name, 120)
+    shown = short_text(name, 120)
     try:
         is_file_arg = path.suffix.lower() in (".yaml", ".yml") or path.exists()
     except OSError as exc:  # e.g. a path component longer than the file system allows
@@ -290,14 +290,14 @@ def resolve_scenario_source(name_or_path: str) -> tuple[str, str]:
     close = difflib.get_close_matches(name, names, n=3) if len(name) <= 100 else []
     hint = f" Did you mean {', '.join(close)}?" if close else ""
     raise ScenarioError(
-        f"unknown scenario '{_short(name)}': not a file and not a bundled scenario "
+        f"unknown scenario '{short_text(name)}': not a file and not a bundled scenario "
         f"(bundled: {', '.join(names)}).{hint}")
 
 
 # ---------------------------------------------------------------------------------------------
 # Schema walk over the raw tree
 # ---------------------------------------------------------------------------------------------
-def _hints(cls) -> dict[str, Any]:
+def record_hints(cls) -> dict[str, Any]:
     return typing.get_type_hints(cls, vars(sc))
 
 
@@ -350,7 +350,7 @@ def _range_text(meta, unit: str = "") -> str:
     return text + (f": {meta['why']}" if meta.get("why") else "")
 
 
-def _check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
+def check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
     origin = typing.get_origin(tp)
     if origin is typing.Union:
         args = typing.get_args(tp)
@@ -358,23 +358,23 @@ def _check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
             if value is None:
                 return
             rest = [a for a in args if a is not type(None)]
-            return _check_raw(value, rest[0] if len(rest) == 1 else typing.Union[tuple(rest)], path, errors, meta)
+            return check_raw(value, rest[0] if len(rest) == 1 else typing.Union[tuple(rest)], path, errors, meta)
         # Tagged union of dataclasses (Drake convention: untagged means the first variant).
         if not isinstance(value, dict):
-            errors.append(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
+            errors.append(f"{path}: expected {_type_name(tp)}, got {describe_value(value)}")
             return
         tag = value.tag if isinstance(value, Tagged) else args[0].__name__
         match = [a for a in args if a.__name__ == tag]
         if not match:
             close = difflib.get_close_matches(tag, [a.__name__ for a in args], n=1) if len(tag) <= 100 else []
             hint = f" (did you mean !{close[0]}?)" if close else ""
-            errors.append(f"{path}: unknown type tag !{_short(tag, 60)}{hint}; expected one of "
+            errors.append(f"{path}: unknown type tag !{short_text(tag, 60)}{hint}; expected one of "
                           + ", ".join("!" + a.__name__ for a in args))
             return
-        return _check_raw(value, match[0], path, errors, meta)
+        return check_raw(value, match[0], path, errors, meta)
     if origin in (list, typing.List):
         if not isinstance(value, list):
-            errors.append(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
+            errors.append(f"{path}: expected {_type_name(tp)}, got {describe_value(value)}")
             return
         limit = (meta or {}).get("max_items")
         if limit is not None and len(value) > limit:
@@ -382,19 +382,19 @@ def _check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
             return
         (item_tp,) = typing.get_args(tp)
         for i, item in enumerate(value):
-            _check_raw(item, item_tp, f"{path}[{i}]", errors, meta)
+            check_raw(item, item_tp, f"{path}[{i}]", errors, meta)
         return
     if dc.is_dataclass(tp):
         if not isinstance(value, dict):
-            errors.append(f"{path or '<top>'}: expected {_type_name(tp)}, got {_describe(value)}")
+            errors.append(f"{path or '<top>'}: expected {_type_name(tp)}, got {describe_value(value)}")
             return
         if isinstance(value, Tagged) and value.tag != tp.__name__:
-            errors.append(f"{path}: unknown type tag !{_short(value.tag, 60)}; expected !{tp.__name__}")
+            errors.append(f"{path}: unknown type tag !{short_text(value.tag, 60)}; expected !{tp.__name__}")
             return
-        hints = _hints(tp)
+        hints = record_hints(tp)
         metas = _metas(tp)
         for key, sub in value.items():
-            name = _short(key, 60)
+            name = short_text(key, 60)
             sub_path = f"{path}.{name}" if path else name
             if key not in hints:
                 close = difflib.get_close_matches(str(key), list(hints), n=1) if len(str(key)) <= 100 else []
@@ -402,35 +402,35 @@ def _check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
                 errors.append(f"{sub_path}: unknown field{hint}; {tp.__name__} has fields "
                               + ", ".join(hints))
                 continue
-            _check_raw(sub, hints[key], sub_path, errors, metas.get(key))
+            check_raw(sub, hints[key], sub_path, errors, metas.get(key))
         return
     if tp in (float, int) and (isinstance(value, BigNumber) or (
             isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2**63)):
         rng = _range_text(meta, (meta or {}).get("unit", ""))
-        got = _describe(value) if isinstance(value, BigNumber) else f"an integer of {len(str(abs(value)))} digits"
+        got = describe_value(value) if isinstance(value, BigNumber) else f"an integer of {len(str(abs(value)))} digits"
         errors.append(f"{path}: expected {'an integer' if tp is int else 'a number'}"
                       + (f" ({rng})" if rng else " of at most 18 digits") + f", got {got}")
         return
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            errors.append(f"{path}: expected a number, got {_describe(value)}")
+            errors.append(f"{path}: expected a number, got {describe_value(value)}")
         return
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            errors.append(f"{path}: expected an integer, got {_describe(value)}")
+            errors.append(f"{path}: expected an integer, got {describe_value(value)}")
         return
     if tp is bool:
         if not isinstance(value, bool):
-            errors.append(f"{path}: expected true or false, got {_describe(value)}")
+            errors.append(f"{path}: expected true or false, got {describe_value(value)}")
         return
     if tp is str:
         if not isinstance(value, str):
-            errors.append(f"{path}: expected a string, got {_describe(value)}")
+            errors.append(f"{path}: expected a string, got {describe_value(value)}")
             return
         limit = (meta or {}).get("max_len", MAX_TEXT)
         if len(value) > limit:
             errors.append(f"{path}: expected a string of at most {limit:,} characters, got {len(value):,} "
-                          f"characters ('{_short(value, 40)}')")
+                          f"characters ('{short_text(value, 40)}')")
         elif "\x00" in value:
             errors.append(f"{path}: the string contains a NUL character")
         return
@@ -452,14 +452,14 @@ def _for_drake(value, tp):
         (item_tp,) = typing.get_args(tp)
         return [_for_drake(v, item_tp) for v in value]
     if dc.is_dataclass(tp):
-        hints = _hints(tp)
+        hints = record_hints(tp)
         return {k: _for_drake(v, hints[k]) for k, v in value.items()}
     return value
 
 
-def _describe(value) -> str:
+def describe_value(value) -> str:
     if isinstance(value, Tagged):
-        return f"a mapping tagged !{_short(value.tag, 60)}"
+        return f"a mapping tagged !{short_text(value.tag, 60)}"
     if isinstance(value, dict):
         return "a mapping"
     if isinstance(value, list):
@@ -471,12 +471,12 @@ def _describe(value) -> str:
     if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**18:
         return f"an integer of {len(str(abs(value)))} digits"
     if isinstance(value, str):
-        return f"str {_short(repr(value), 80)}"
+        return f"str {short_text(repr(value), 80)}"
     try:
         text = repr(value)
     except Exception:  # noqa: BLE001 - only for the message
         text = "?"
-    return f"{type(value).__name__} {_short(text, 80)}"
+    return f"{type(value).__name__} {short_text(text, 80)}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -510,12 +510,12 @@ def _check_text(value: str, f, path: str, errors: list[str]) -> None:
             return
         if not _IDENTIFIER.fullmatch(value):
             errors.append(f"{path}: must be a name of letters, digits, '_' and '-' (used in signal and column "
-                          f"names), got {_short(repr(value), 70)}")
+                          f"names), got {short_text(repr(value), 70)}")
     elif kind == "folder":
         if not _FOLDER.fullmatch(value) or ".." in value:
             errors.append(f"{path}: must be a safe folder name (it names the results folder): 1-"
                           f"{f.metadata.get('max_len', 100)} letters, digits, '_', '-', '+' and '.', starting with a "
-                          f"letter, digit or '_', without path separators or '..', got {_short(repr(value), 70)}")
+                          f"letter, digit or '_', without path separators or '..', got {short_text(repr(value), 70)}")
 
 
 def _check_values(value, meta, path: str, unit: str, errors: list[str]) -> None:
@@ -529,10 +529,10 @@ def _check_values(value, meta, path: str, unit: str, errors: list[str]) -> None:
             _check_values(v, meta, f"{path}[{i}]", unit, errors)
 
 
-def _check_ranges(obj, path: str, errors: list[str]) -> None:
+def check_ranges(obj, path: str, errors: list[str]) -> None:
     if isinstance(obj, list):
         for i, item in enumerate(obj):
-            _check_ranges(item, f"{path}[{i}]", errors)
+            check_ranges(item, f"{path}[{i}]", errors)
         return
     if not dc.is_dataclass(obj):
         return
@@ -543,13 +543,13 @@ def _check_ranges(obj, path: str, errors: list[str]) -> None:
         meta = f.metadata
         unit = meta.get("unit", "")
         if "choices" in meta and value not in meta["choices"]:
-            errors.append(f"{p}: must be one of {meta['choices']}, got {_short(repr(value), 70)}")
+            errors.append(f"{p}: must be one of {meta['choices']}, got {short_text(repr(value), 70)}")
         if "length" in meta and isinstance(value, list) and len(value) != meta["length"]:
             errors.append(f"{p}: expected {meta['length']} values, got {len(value)}")
         if isinstance(value, str):
             _check_text(value, f, p, errors)
         _check_values(value, meta, p, unit, errors)
-        _check_ranges(value, p, errors)
+        check_ranges(value, p, errors)
     hook = getattr(obj, "validate", None)
     if callable(hook) and len(errors) == before:  # cross-field checks need fields in range
         for msg in hook() or ():
@@ -786,10 +786,10 @@ def _check_estimator(s: sc.Scenario, errors: list[str]) -> None:
 def _check_rods(s: sc.Scenario, errors: list[str]) -> None:
     rc = s.rod_control
     rods = [r.name for r in s.robots if isinstance(r, sc.ContinuumRobot)]
-    from .environment import bundled_anatomy_names, bundled_target_names
+    from .environment_anatomy import bundled_anatomy_names, bundled_target_names
 
     if rc.anatomy and rc.anatomy not in bundled_anatomy_names():
-        errors.append(f"rod_control.anatomy: '{_short(rc.anatomy, 60)}' is not a bundled anatomy "
+        errors.append(f"rod_control.anatomy: '{short_text(rc.anatomy, 60)}' is not a bundled anatomy "
                       f"({', '.join(bundled_anatomy_names())})")
         return
     if rc.kind == "none":
@@ -809,10 +809,10 @@ def _check_rods(s: sc.Scenario, errors: list[str]) -> None:
     targets = bundled_target_names(anatomy)
     for j, t in enumerate(rc.targets):
         if t not in targets:
-            errors.append(f"rod_control.targets[{j}]: '{_short(t, 60)}' is not a target of {anatomy} "
+            errors.append(f"rod_control.targets[{j}]: '{short_text(t, 60)}' is not a target of {anatomy} "
                           f"({', '.join(targets)})")
     if rc.kind == "autonomous" and rc.path == "anatomy" and rc.path_target and rc.path_target not in targets:
-        errors.append(f"rod_control.path_target: '{_short(rc.path_target, 60)}' is not a target of {anatomy} "
+        errors.append(f"rod_control.path_target: '{short_text(rc.path_target, 60)}' is not a target of {anatomy} "
                       f"({', '.join(targets)})")
 
 
@@ -836,9 +836,9 @@ def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
 _MAX_OVERRIDE_PATH = 1000
 
 
-def _split_path(path: str) -> list:
+def split_path(path: str) -> list:
     if len(path) > _MAX_OVERRIDE_PATH:
-        raise ScenarioError(f"--set {_short(path, 60)}: the path is {len(path):,} characters long; expected a dotted "
+        raise ScenarioError(f"--set {short_text(path, 60)}: the path is {len(path):,} characters long; expected a dotted "
                             f"field path such as robots[0].mass")
     parts: list = []
     for token in path.replace("]", "").split("."):
@@ -849,9 +849,9 @@ def _split_path(path: str) -> list:
             parts.append(head)
         for i in idx:
             if not i.lstrip("-").isdigit() or not i.lstrip("-").isascii():
-                raise ScenarioError(f"--set {path}: list index must be an integer, got '{_short(i, 40)}'")
+                raise ScenarioError(f"--set {path}: list index must be an integer, got '{short_text(i, 40)}'")
             if len(i.lstrip("-")) > 9:
-                raise ScenarioError(f"--set {_short(path, 80)}: list index '{_short(i, 20)}' is too large")
+                raise ScenarioError(f"--set {short_text(path, 80)}: list index '{short_text(i, 20)}' is too large")
             parts.append(int(i))
     return parts
 
@@ -859,11 +859,11 @@ def _split_path(path: str) -> list:
 def apply_override(tree: dict, assignment: str) -> None:
     """Apply one ``path.to.field=value`` (value parsed as YAML) to the raw tree in place."""
     if "=" not in assignment:
-        raise ScenarioError(f"--set '{_short(assignment)}': expected path.to.field=value")
+        raise ScenarioError(f"--set '{short_text(assignment)}': expected path.to.field=value")
     path, text = assignment.split("=", 1)
     path = path.strip()
-    parts = _split_path(path)
-    value = load_yaml_text(text, f"--set {_short(path, 80)}")
+    parts = split_path(path)
+    value = load_yaml_text(text, f"--set {short_text(path, 80)}")
     node: Any = tree
     walked = ""
     for k, part in enumerate(parts):
@@ -900,18 +900,18 @@ def parse_scenario_text(text: str, label: str = "<string>", overrides: Iterable[
         raise ScenarioError(f"{label}: the scenario is empty: expected a mapping of scenario fields "
                             "(name, simulation, robots, ...) with at least one robot")
     if not isinstance(tree, dict):
-        raise ScenarioError(f"{label}: the top level must be a mapping of scenario fields, got {_describe(tree)}")
+        raise ScenarioError(f"{label}: the top level must be a mapping of scenario fields, got {describe_value(tree)}")
     for assignment in overrides:
         apply_override(tree, assignment)
     errors: list[str] = []
-    _check_raw(tree, sc.Scenario, "", errors)
+    check_raw(tree, sc.Scenario, "", errors)
     if errors:
         raise ScenarioError(_format(label, errors))
     try:
         scenario = yaml_load_typed(schema=sc.Scenario, data=dump_raw(_for_drake(tree, sc.Scenario)))
     except Exception as exc:  # Drake's own message, still with the file named
         raise ScenarioError(f"{label}: {_one_line(exc)}") from None
-    _check_ranges(scenario, "", errors)
+    check_ranges(scenario, "", errors)
     if not errors:  # the cross-field checks need every field in range
         _check_cross(scenario, errors)
     if errors:
@@ -946,7 +946,7 @@ def _to_tree(obj, tp):
             return [Tagged(type(v).__name__, _to_tree(v, item_tp)) for v in obj]
         return [_to_tree(v, item_tp) for v in obj]
     if dc.is_dataclass(tp):
-        hints = _hints(tp)
+        hints = record_hints(tp)
         return {f.name: _to_tree(getattr(obj, f.name), hints[f.name]) for f in dc.fields(tp)}
     return obj
 

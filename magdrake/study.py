@@ -40,7 +40,7 @@ import yaml
 
 from . import scenario as sc
 from . import scenario_io as sio
-from .scenario import _f
+from .config_fields import config_field as _f
 from .scenario_io import ScenarioError
 
 MAX_VARIANTS = 1_000_000
@@ -317,7 +317,7 @@ def resolve_parameter_field(base_tree: dict, path: str) -> dict:
     suggestion), an index beyond a list in the base, or a step into a plain value.
     """
     try:
-        parts = sio._split_path(path)
+        parts = sio.split_path(path)
     except ScenarioError as exc:
         raise ValueError(str(exc).replace("--set ", "")) from None
     tp: Any = sc.Scenario
@@ -346,7 +346,7 @@ def resolve_parameter_field(base_tree: dict, path: str) -> dict:
             continue
         if not dc.is_dataclass(tp):
             raise ValueError(f"'{walked}' is a value, it has no field '{part}'")
-        hints = sio._hints(tp)
+        hints = sio.record_hints(tp)
         if part not in hints:
             close = difflib.get_close_matches(part, list(hints), n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
@@ -386,7 +386,7 @@ def bundled_studies() -> dict:
     out = {}
     for entry in sorted(resources.files("magdrake.studies").iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".yaml"):
-            raw = yaml.load(entry.read_text(), Loader=sio._Loader) or {}
+            raw = yaml.load(entry.read_text(), Loader=sio.ScenarioLoader) or {}
             out[entry.name[:-5]] = str(raw.get("description", "")).strip()
     return out
 
@@ -446,17 +446,17 @@ def parse_study_text(text: str, label: str = "<string>", base_dir=None) -> Study
     well formed, and that an objective's names are metrics or parameters with bounded ranges.
     """
     try:
-        tree = yaml.load(text, Loader=sio._Loader)
+        tree = yaml.load(text, Loader=sio.ScenarioLoader)
     except yaml.YAMLError as exc:
         raise StudyError(f"{label}: not valid YAML: {exc}") from None
     if not isinstance(tree, dict):
-        raise StudyError(f"{label}: the top level must be a mapping of study fields, got {sio._describe(tree)}")
+        raise StudyError(f"{label}: the top level must be a mapping of study fields, got {sio.describe_value(tree)}")
     errors: list = []
-    sio._check_raw(tree, Study, "", errors)
+    sio.check_raw(tree, Study, "", errors)
     if errors:
         raise StudyError(_format(label, errors))
     study = _build(tree, Study)
-    sio._check_ranges(study, "", errors)
+    sio.check_ranges(study, "", errors)
     if errors:
         raise StudyError(_format(label, errors))
     _check_study(study, base_dir, errors)
@@ -479,7 +479,7 @@ def _check_study(study: Study, base_dir, errors: list) -> None:
     except ScenarioError as exc:
         errors.append(f"base: {exc}")
         return
-    base_tree = yaml.load(text, Loader=sio._Loader) or {}
+    base_tree = yaml.load(text, Loader=sio.ScenarioLoader) or {}
     for a in study.overrides:
         sio.apply_override(base_tree, a)
     if not study.parameters:

@@ -618,10 +618,10 @@ def _read_run_file(path: Path, label: str, parse):
 
 def _tree_get(tree, path: str):
     """(True, value) at a ``--set`` path of a raw scenario tree, or (False, None)."""
-    from .scenario_io import _split_path
+    from .scenario_io import split_path
 
     node = tree
-    for part in _split_path(path):
+    for part in split_path(path):
         if isinstance(part, int):
             if not isinstance(node, list) or not -len(node) <= part < len(node):
                 return False, None
@@ -639,7 +639,7 @@ def stored_variant_problem(store: ResultsStore, study: Study, ctx, row: dict, va
     every override of the study, of ``--set`` and of the variant."""
     import yaml
 
-    from .scenario_io import ScenarioError, _Loader
+    from .scenario_io import ScenarioError, ScenarioLoader
 
     vid = row["variant_id"]
     for p in study.parameters:
@@ -675,7 +675,7 @@ def stored_variant_problem(store: ResultsStore, study: Study, ctx, row: dict, va
         if not _same(row.get(c), want):
             return f"{label} has {c[len('metric:'):]} = {_short(want)}, results.csv {_short(row.get(c))}"
     label = f"{rel}/scenario.yaml"
-    tree, why = _read_run_file(folder / "scenario.yaml", label, lambda t: yaml.load(t, Loader=_Loader))
+    tree, why = _read_run_file(folder / "scenario.yaml", label, lambda t: yaml.load(t, Loader=ScenarioLoader))
     if why:
         return why
     if not isinstance(tree, dict):
@@ -683,7 +683,7 @@ def stored_variant_problem(store: ResultsStore, study: Study, ctx, row: dict, va
     for assignment in ctx.overrides + variant.overrides():
         path, text = (t.strip() for t in assignment.split("=", 1))
         try:
-            want = yaml.load(text, Loader=_Loader)
+            want = yaml.load(text, Loader=ScenarioLoader)
             found, have = _tree_get(tree, path)
         except (yaml.YAMLError, ScenarioError):  # validated when the sweep started
             continue

@@ -15,7 +15,8 @@ import pytest
 
 from magdrake.analysis import plots as P
 from magdrake.analysis.report import report_main, write_report
-from magdrake.analysis.run_data import RunData, export_main, export_run, load_run
+from magdrake.analysis.export import export_main, export_run
+from magdrake.analysis.run_data import RunData, load_run
 from magdrake.analysis.statistics import (compare_summaries, control_errors, error_summary, tracking_errors)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

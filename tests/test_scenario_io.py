@@ -380,7 +380,7 @@ def test_every_numeric_field_rejects_1e300_and_nan_by_dotted_path():
             t = copy.deepcopy(s)
             _set_leaf(t, set_path, value)
             errors = []
-            sio._check_ranges(t, "", errors)
+            sio.check_ranges(t, "", errors)
             if not any(e.startswith(err_path + ":") for e in errors):
                 fails.append(f"{set_path}={value}: {errors}")
     assert not fails, "\n".join(fails[:20])
@@ -394,7 +394,7 @@ def _schema_classes(cls=sc.Scenario, seen=None):
     if cls in seen:
         return seen
     seen[cls] = True
-    hints = sio._hints(cls)
+    hints = sio.record_hints(cls)
     for f in dc.fields(cls):
         stack = [hints[f.name]]
         while stack:
@@ -408,7 +408,7 @@ def _schema_classes(cls=sc.Scenario, seen=None):
 def test_schema_every_number_has_a_documented_range_and_every_list_a_bound():
     missing = []
     for cls in _schema_classes():
-        hints = sio._hints(cls)
+        hints = sio.record_hints(cls)
         for f in dc.fields(cls):
             tp, m = hints[f.name], f.metadata
             text = str(tp)

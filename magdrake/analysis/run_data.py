@@ -23,9 +23,7 @@ Absent columns simply mean "not logged in this scenario": every accessor returns
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -50,9 +48,9 @@ def _scenario_loader():
     The scenario I/O module's loader does both; reused so run folders parse exactly as
     scenario files do.
     """
-    from ..scenario_io import _Loader  # noqa: PLC0415  (package-internal, same parsing rules)
+    from ..scenario_io import ScenarioLoader  # noqa: PLC0415  (package-internal, same parsing rules)
 
-    return _Loader
+    return ScenarioLoader
 
 
 @dataclass
@@ -267,8 +265,9 @@ def load_run(path) -> RunData:
     return RunData(df, metrics, text, parsed, p)
 
 
-_META_METRICS = b"magdrake.metrics"
-_META_SCENARIO = b"magdrake.scenario"
+#: schema-metadata keys of an exported parquet time series (metrics.json, scenario.yaml)
+PARQUET_META_METRICS = b"magdrake.metrics"
+PARQUET_META_SCENARIO = b"magdrake.scenario"
 
 
 def _load_parquet_file(p: Path) -> RunData:
@@ -276,104 +275,10 @@ def _load_parquet_file(p: Path) -> RunData:
 
     table = pq.read_table(p)
     meta = table.schema.metadata or {}
-    metrics = json.loads(meta[_META_METRICS]) if _META_METRICS in meta else {}
-    text = meta[_META_SCENARIO].decode() if _META_SCENARIO in meta else ""
+    metrics = json.loads(meta[PARQUET_META_METRICS]) if PARQUET_META_METRICS in meta else {}
+    text = meta[PARQUET_META_SCENARIO].decode() if PARQUET_META_SCENARIO in meta else ""
     parsed = (yaml.load(text, Loader=_scenario_loader()) or {}) if text else {}
     return RunData(table.to_pandas(), metrics, text, parsed, p.parent)
-
-
-# ---------------------------------------------------------------------------------------------
-# Export
-# ---------------------------------------------------------------------------------------------
-EXPORT_FORMATS = ("parquet", "csv")
-
-
-def _write_table(df: pd.DataFrame, path: Path, fmt: str, run: RunData | None = None) -> None:
-    if fmt == "csv":
-        df.to_csv(path, index=False)  # shortest round-trip float repr: exact on reading back
-        return
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:  # pragma: no cover - pyarrow is a dependency
-        raise ValueError("format 'parquet' needs the pyarrow package (pip install pyarrow); "
-                         "use --format csv otherwise") from None
-    table = pa.Table.from_pandas(df, preserve_index=False)
-    if run is not None:
-        meta = dict(table.schema.metadata or {})
-        meta[_META_METRICS] = json.dumps(run.metrics).encode()
-        meta[_META_SCENARIO] = run.scenario_text.encode()
-        table = table.replace_schema_metadata(meta)
-    pq.write_table(table, path)
-
-
-def export_run(path, format: str = "parquet", out=None) -> dict[str, Path]:
-    """Export a run for other tools; returns ``{"timeseries": p, "errors": p, "events": p}``.
-
-    ``out`` None: the folder ``<run>/export/``; a path ending in ``.parquet``/``.csv``: only the
-    time series, to that file; any other path: a folder.  In a folder it writes
-    ``timeseries.<ext>`` (every logged column, unchanged), ``errors.<ext>`` (the eqs. 1-3
-    summary of :func:`magdrake.analysis.statistics.error_summary`, one row per robot and error
-    kind) and ``events.<ext>``.  Parquet files carry metrics.json and scenario.yaml in their
-    schema metadata (``magdrake.metrics``, ``magdrake.scenario``), so
-    ``load_run("timeseries.parquet")`` restores the whole run.
-    """
-    if format not in EXPORT_FORMATS:
-        raise ValueError(f"format: expected one of {', '.join(EXPORT_FORMATS)}, got '{format}'")
-    run = path if isinstance(path, RunData) else load_run(path)
-    ext = "." + format
-    if out is not None and Path(out).suffix in (".parquet", ".csv"):
-        target = Path(out)
-        if target.suffix != ext:
-            raise ValueError(f"out: '{target}' ends in {target.suffix} but format is '{format}'")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        _write_table(run.timeseries, target, format, run)
-        return {"timeseries": target}
-    if out is None:
-        if run.path is None:
-            raise ValueError("out: required for a run that has no folder")
-        folder = run.path / "export"
-    else:
-        folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
-    from .statistics import error_summary
-
-    written = {"timeseries": folder / f"timeseries{ext}", "errors": folder / f"errors{ext}",
-               "events": folder / f"events{ext}"}
-    _write_table(run.timeseries, written["timeseries"], format, run)
-    _write_table(error_summary(run).reset_index(), written["errors"], format)
-    ev = run.events()
-    ev = ev.astype({"time": float, "kind": str, "detail": str})
-    _write_table(ev, written["events"], format)
-    return written
-
-
-def add_export_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("run_dir", metavar="RUN_DIR", help="results folder of a run")
-    p.add_argument("--format", choices=EXPORT_FORMATS, default="parquet", help="file format (default parquet)")
-    p.add_argument("--out", help="output folder (default RUN_DIR/export) or a .parquet/.csv file for the "
-                                 "time series only")
-    return p
-
-
-def run_export(args) -> int:
-    """Body of ``magdrake export`` for parsed ``args`` (see :func:`add_export_arguments`)."""
-    written = export_run(args.run_dir, args.format, args.out)
-    for kind, p in written.items():
-        print(f"{kind}: {p}")
-    return 0
-
-
-def export_main(argv: Sequence[str] | None = None) -> int:
-    """``magdrake export RUN_DIR [--format parquet|csv] [--out PATH]``; 0 on success, 2 on a user error."""
-    p = add_export_arguments(argparse.ArgumentParser(prog="magdrake export",
-                                                     description="Export a run for other tools."))
-    args = p.parse_args(list(argv) if argv is not None else None)
-    try:
-        return run_export(args)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"magdrake export: error: {exc}", file=sys.stderr)
-        return 2
 
 
 def as_run(obj) -> RunData:
@@ -391,5 +296,4 @@ def load_runs(paths: Iterable) -> list[RunData]:
     return [as_run(p) for p in paths]
 
 
-__all__ = ["RunData", "load_run", "load_runs", "as_run", "export_run", "export_main", "add_export_arguments",
-           "run_export", "EXPORT_FORMATS", "TIME"]
+__all__ = ["RunData", "load_run", "load_runs", "as_run", "TIME", "PARQUET_META_METRICS", "PARQUET_META_SCENARIO"]

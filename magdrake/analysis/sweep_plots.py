@@ -57,7 +57,7 @@ def study_units(study) -> dict:
     from ..study import base_source, metric_unit, parameter_unit
 
     text, _ = base_source(study)
-    tree = yaml.load(text, Loader=sio._Loader) or {}
+    tree = yaml.load(text, Loader=sio.ScenarioLoader) or {}
     for a in study.overrides:
         sio.apply_override(tree, a)
     out = {}

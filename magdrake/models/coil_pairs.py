@@ -33,8 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .constants import MU0
-from .electromagnet import _columns, _currents_arg, _point_arg
+from .electromagnet import currents_vector, per_ampere_columns, point_rows
 from .loop import LoopSet
+from .vectors import unit_vector
 
 __all__ = [
     "HELMHOLTZ_COEFFICIENT",
@@ -48,13 +49,6 @@ __all__ = [
 HELMHOLTZ_COEFFICIENT = (4.0 / 5.0) ** 1.5
 #: (dB_z/dz) R^2 / (mu0 N I) at the centre of a Maxwell pair: (48/49) sqrt(3/7).
 MAXWELL_COEFFICIENT = 48.0 / 49.0 * math.sqrt(3.0 / 7.0)
-
-
-def _unit(v, name):
-    a = np.asarray(v, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 0:
-        raise ValueError(f"{name} must be a finite non-zero (3,) vector, got {v!r}")
-    return a / np.linalg.norm(a)
 
 
 def _point3(v, name):
@@ -91,7 +85,7 @@ class _CoilPair:
 
     def __post_init__(self):
         c = _point3(self.center, f"{self._KIND}.center")
-        n = _unit(self.axis, f"{self._KIND}.axis")
+        n = unit_vector(self.axis, f"{self._KIND}.axis")
         object.__setattr__(self, "center", c)
         object.__setattr__(self, "axis", n)
         if (self.radius is None) == (self.constant is None):
@@ -310,16 +304,16 @@ class HelmholtzMaxwellSystem:
 
     def actuation_matrix(self, point):
         """Per-ampere [b; g] matrix (8, 6) at point (3,), or (P, 8, 6) at points (P, 3) (eq. 9)."""
-        p, single = _point_arg(point)
-        A = _columns(self.coils, p)
+        p, single = point_rows(point)
+        A = per_ampere_columns(self.coils, p)
         return A[0] if single else A
 
     def field(self, points, currents):
         """Total field (N, 3) in T for currents (6,) in A ordered [Hx, Hy, Hz, Mx, My, Mz]."""
-        i = _currents_arg(self.coils, currents)
+        i = currents_vector(self.coils, currents)
         return sum(c.field(points, ij) for c, ij in zip(self.coils, i))
 
     def gradient(self, points, currents):
         """Total gradient (N, 3, 3) in T/m for currents (6,) in A."""
-        i = _currents_arg(self.coils, currents)
+        i = currents_vector(self.coils, currents)
         return sum(c.gradient(points, ij) for c, ij in zip(self.coils, i))

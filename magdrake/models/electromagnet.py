@@ -218,7 +218,7 @@ class Electromagnet:
 # actuation matrix (eq. 9)
 
 
-def _columns(coils, points):
+def per_ampere_columns(coils, points):
     """Per-ampere [b; g] (P, 8, n) for the coils at points (P, 3)."""
     cols = []
     for coil in coils:
@@ -230,7 +230,8 @@ def _columns(coils, points):
     return np.stack(cols, axis=-1)
 
 
-def _point_arg(point):
+def point_rows(point):
+    """A point (3,) or points (P, 3) as rows (P, 3) and whether a single point was given."""
     p = np.asarray(point, dtype=float)
     if p.shape == (3,):
         return p.reshape(1, 3), True
@@ -249,12 +250,13 @@ def actuation_matrix(coils, point):
     coils = list(coils)
     if not coils:
         raise ValueError("coils must contain at least one coil")
-    p, single = _point_arg(point)
-    A = _columns(coils, p)
+    p, single = point_rows(point)
+    A = per_ampere_columns(coils, p)
     return A[0] if single else A
 
 
-def _currents_arg(coils, currents):
+def currents_vector(coils, currents):
+    """``currents`` as a float vector with one entry per coil (ValueError otherwise)."""
     i = np.asarray(currents, dtype=float)
     if i.shape != (len(coils),):
         raise ValueError(f"currents must have shape ({len(coils)},) (one per coil), got {i.shape}")
@@ -277,11 +279,11 @@ def actuation_linearization(coils, point, currents):
     [b; g](I + dI) ~= bg + J dI. Without saturation, bg = B-bar I and J = B-bar (eq. 9).
     """
     coils = list(coils)
-    i = _currents_arg(coils, currents)
-    p, single = _point_arg(point)
+    i = currents_vector(coils, currents)
+    p, single = point_rows(point)
     if not single:
         raise ValueError("actuation_linearization takes a single point of shape (3,)")
-    A = _columns(coils, p)[0]
+    A = per_ampere_columns(coils, p)[0]
     law = np.array([_current_law(c, ij) for c, ij in zip(coils, i)])
     return A @ law[:, 0], A * law[:, 1]
 
@@ -289,7 +291,7 @@ def actuation_linearization(coils, point, currents):
 def total_field(coils, points, currents):
     """Total field (N, 3) in T of the coils at the given currents (nonlinear cores included)."""
     coils = list(coils)
-    i = _currents_arg(coils, currents)
+    i = currents_vector(coils, currents)
     B = None
     for coil, ij in zip(coils, i):
         b = coil.field(points, ij)
@@ -300,7 +302,7 @@ def total_field(coils, points, currents):
 def total_gradient(coils, points, currents):
     """Total gradient (N, 3, 3) in T/m of the coils at the given currents."""
     coils = list(coils)
-    i = _currents_arg(coils, currents)
+    i = currents_vector(coils, currents)
     G = None
     for coil, ij in zip(coils, i):
         g = coil.gradient(points, ij)

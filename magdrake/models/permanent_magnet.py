@@ -13,6 +13,7 @@ import numpy as np
 
 from .constants import MU0
 from .dipole import dipole_field, dipole_field_and_gradient, dipole_field_gradient
+from .vectors import unit_vector
 
 __all__ = ["PermanentMagnet", "cylinder_volume", "sphere_volume", "moment_from_remanence"]
 
@@ -43,13 +44,6 @@ def moment_from_remanence(remanence, volume):
     return br * v / MU0
 
 
-def _unit(v, name):
-    a = np.asarray(v, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 0:
-        raise ValueError(f"{name} must be a finite non-zero (3,) vector, got {v!r}")
-    return a / np.linalg.norm(a)
-
-
 @dataclass(frozen=True, eq=False)
 class PermanentMagnet:
     """Point-dipole permanent magnet: position (3,) m and moment (3,) A*m^2."""
@@ -73,12 +67,12 @@ class PermanentMagnet:
         mag = float(magnitude)
         if not (math.isfinite(mag) and mag >= 0):
             raise ValueError(f"magnitude must be finite and >= 0 (A*m^2), got {magnitude!r}")
-        return cls(position, mag * _unit(axis, "axis"))
+        return cls(position, mag * unit_vector(axis, "axis"))
 
     @classmethod
     def from_remanence(cls, position, remanence, volume, axis):
         """Magnet of remanence B_r (T) and volume V (m^3) magnetised along axis: m = B_r V / mu0."""
-        return cls(position, moment_from_remanence(remanence, volume) * _unit(axis, "axis"))
+        return cls(position, moment_from_remanence(remanence, volume) * unit_vector(axis, "axis"))
 
     @property
     def magnitude(self):
@@ -88,7 +82,7 @@ class PermanentMagnet:
     def moved(self, position=None, axis=None):
         """Copy at a new position and/or with the moment turned to a new axis (same magnitude)."""
         p = self.position if position is None else position
-        m = self.moment if axis is None else self.magnitude * _unit(axis, "axis")
+        m = self.moment if axis is None else self.magnitude * unit_vector(axis, "axis")
         return PermanentMagnet(p, m)
 
     def field(self, points):

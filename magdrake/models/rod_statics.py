@@ -34,16 +34,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from .vectors import unit_vector
 
 __all__ = ["RodStaticsResult", "integrate_clamped_rod", "clamped_rod_tip_wrench", "tip_wrench_table"]
-
-
-def _unit(v, name):
-    v = np.asarray(v, dtype=float).reshape(3)
-    n = np.linalg.norm(v)
-    if not (np.all(np.isfinite(v)) and n > 0):
-        raise ValueError(f"{name} must be a finite non-zero 3-vector, got {v}")
-    return v / n
 
 
 def _normal_basis(t):
@@ -62,7 +55,7 @@ def integrate_clamped_rod(p0, t0, M0, F, ell: float, EI: float, n_steps: int | N
     """Shape of the clamped rod under eq. (2) from the clamp: (s (n+1,), r (n+1, 3), t (n+1, 3),
     M (n+1, 3)) for the moment ``M0`` at the clamp and the tip force ``F`` (N), fixed-step RK4
     (``n_steps`` default: one per millimetre, at least 16)."""
-    p0, t0 = np.asarray(p0, float).reshape(3), _unit(t0, "t0")
+    p0, t0 = np.asarray(p0, float).reshape(3), unit_vector(t0, "t0")
     r, t, M = _shoot(p0, t0, np.asarray(M0, float).reshape(1, 3), np.asarray(F, float).reshape(1, 3), float(ell),
                      float(EI), n_steps, keep=True)
     s = np.linspace(0.0, float(ell), r.shape[0])
@@ -139,7 +132,7 @@ def clamped_rod_tip_wrench(p0, t0, p_tip, t_tip, ell: float, EI: float, *, guess
     ``max_iter`` with ``converged`` False.
     """
     p0, p_tip = np.asarray(p0, float).reshape(3), np.asarray(p_tip, float).reshape(3)
-    t0, t_tip = _unit(t0, "t0"), _unit(t_tip, "t_tip")
+    t0, t_tip = unit_vector(t0, "t0"), unit_vector(t_tip, "t_tip")
     ell, EI = float(ell), float(EI)
     if not (math.isfinite(ell) and ell > 0):
         raise ValueError(f"ell (free length) must be > 0 m, got {ell!r}")
@@ -271,7 +264,7 @@ def tip_wrench_table(p0, t0, path_points, path_tangents, lengths, EI: float, *, 
     F = np.zeros((len(L), 3))
     tau = np.zeros((len(L), 3))
     ok = np.ones(len(L), bool)
-    Tt = np.tile(_unit(np.asarray(t0, float), "t0"), (len(L), 1))
+    Tt = np.tile(unit_vector(np.asarray(t0, float), "t0"), (len(L), 1))
     guess = None
     for i, ell in enumerate(L):
         if ell <= 1e-6:

@@ -102,6 +102,8 @@ __all__ = [
     "winkler_line_contact_stiffness",
     "robot_body_contact_forces",
     "SheathLock",
+    "material_proximity_properties",
+    "obj_text",
 ]
 
 METHODS = ("hydroelastic_tissue", "wall_boxes", "lumen_force", "hydroelastic_wall")
@@ -245,7 +247,8 @@ class AnatomyContact:
         return sys_
 
 
-def _obj_text(v: np.ndarray, f: np.ndarray) -> str:
+def obj_text(v: np.ndarray, f: np.ndarray) -> str:
+    """A triangle mesh (vertices (n, 3), faces (m, 3), 0-based) as Wavefront OBJ text."""
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f]
     return "\n".join(lines) + "\n"
@@ -262,7 +265,9 @@ def _vtk_text(v: np.ndarray, t: np.ndarray) -> str:
     return "\n".join(out) + "\n"
 
 
-def _material_props(m: ContactMaterial, dt: float, *, stiffness: float | None = None) -> ProximityProperties:
+def material_proximity_properties(m: ContactMaterial, dt: float, *,
+                                  stiffness: float | None = None) -> ProximityProperties:
+    """Proximity properties of material ``m`` (friction, dissipation, relaxation time; ``dt`` if unset)."""
     props = ProximityProperties()
     AddContactMaterial(dissipation=m.hunt_crossley_dissipation, point_stiffness=stiffness,
                        friction=CoulombFriction(m.friction, m.friction), properties=props)
@@ -356,7 +361,7 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
         out.point_stiffness = k
         w = out.geometry.wall_pieces(spacing=box_spacing, sectors=box_sectors, thickness=box_thickness,
                                      **(box_options or {}))
-        props = _material_props(m, dt, stiffness=2.0 * k)
+        props = material_proximity_properties(m, dt, stiffness=2.0 * k)
         for i in range(len(w.box_centres)):
             out.geometry_ids.append(plant.RegisterCollisionGeometry(
                 world, RigidTransform(RotationMatrix(w.box_rotations[i]), w.box_centres[i]), Box(*w.box_sizes[i]),
@@ -366,19 +371,19 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
                 world, RigidTransform(w.sphere_centres[i]), Sphere(float(w.sphere_radii[i])),
                 f"anatomy_wall_sphere_{i}", props))
         out.wall_pieces = w
-        replace_robot_props(lambda h, i, gid: _material_props(m, dt, stiffness=2.0 * k))
+        replace_robot_props(lambda h, i, gid: material_proximity_properties(m, dt, stiffness=2.0 * k))
     elif method == "hydroelastic_wall":
         if len(getattr(anatomy, "wall_faces", ())) == 0:
             raise ValueError(f"method 'hydroelastic_wall' needs the anatomy's wall surface mesh (wall_vertices/wall_faces); "
                              f"{getattr(anatomy, 'name', 'anatomy')!r} has none")
-        mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(_obj_text(anatomy.wall_vertices, anatomy.wall_faces), ".obj",
+        mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(obj_text(anatomy.wall_vertices, anatomy.wall_faces), ".obj",
                                             f"{anatomy.name}_wall.obj")))
-        props = _material_props(m, dt)
+        props = material_proximity_properties(m, dt)
         AddRigidHydroelasticProperties(1.0, props)
         out.geometry_ids.append(plant.RegisterCollisionGeometry(attach, X_BA, mesh, f"{anatomy.name}_wall", props))
 
         def rod_props(h, i, gid):
-            p = _material_props(m, dt)
+            p = material_proximity_properties(m, dt)
             if hasattr(h, "params"):
                 E = m.rod_hydroelastic_modulus or float(h.params.youngs_modulus)
             else:
@@ -395,12 +400,12 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
                                             f"{anatomy.name}_tissue.vtk")))
         Eh = tissue_hydroelastic_modulus(m.tissue_youngs_modulus, m.tissue_poisson_ratio, thickness=h_wall)
         out.hydroelastic_modulus = Eh
-        props = _material_props(m, dt)
+        props = material_proximity_properties(m, dt)
         AddCompliantHydroelasticProperties(1.0, Eh, props)
         out.geometry_ids.append(plant.RegisterCollisionGeometry(attach, X_BA, mesh, f"{anatomy.name}_tissue", props))
 
         def rod_props(h, i, gid):
-            p = _material_props(m, dt)
+            p = material_proximity_properties(m, dt)
             AddRigidHydroelasticProperties(resolution(h), p)
             return p
         replace_robot_props(rod_props)

@@ -28,6 +28,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia
 
 from ..models.ur5_kinematics import UR5_JOINT_NAMES
+from ..models.vectors import unit_vector
 
 __all__ = [
     "UR5_URDF_PATH",
@@ -78,16 +79,6 @@ def ur5_urdf_path() -> Path:
     return UR5_URDF_PATH
 
 
-def _unit(v, what: str) -> np.ndarray:
-    a = np.asarray(v, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{what} must be a finite 3-vector, got {v!r}")
-    n = np.linalg.norm(a)
-    if n < 1e-12:
-        raise ValueError(f"{what} must be non-zero, got {v!r}")
-    return a / n
-
-
 @dataclass(frozen=True)
 class MagnetMount:
     """An axially magnetised cylindrical permanent magnet mounted on the UR5 flange (tool0).
@@ -110,9 +101,9 @@ class MagnetMount:
     def __post_init__(self):
         if not np.isfinite(self.offset):
             raise ValueError(f"MagnetMount.offset must be finite (m), got {self.offset!r}")
-        _unit(self.tool_axis, "MagnetMount.tool_axis")
+        unit_vector(self.tool_axis, "MagnetMount.tool_axis", tol=1e-12)
         if self.moment_axis is not None:
-            _unit(self.moment_axis, "MagnetMount.moment_axis")
+            unit_vector(self.moment_axis, "MagnetMount.moment_axis", tol=1e-12)
         for fname in ("diameter", "length"):
             val = getattr(self, fname)
             if not (np.isfinite(val) and val > 0):
@@ -131,8 +122,8 @@ class MagnetMount:
 
     def X_TM(self) -> RigidTransform:
         """Pose of the magnet frame M in tool0: z_M = moment axis, origin offset * tool_axis."""
-        t = _unit(self.tool_axis, "MagnetMount.tool_axis")
-        m = t if self.moment_axis is None else _unit(self.moment_axis, "MagnetMount.moment_axis")
+        t = unit_vector(self.tool_axis, "MagnetMount.tool_axis", tol=1e-12)
+        m = t if self.moment_axis is None else unit_vector(self.moment_axis, "MagnetMount.moment_axis", tol=1e-12)
         return RigidTransform(RotationMatrix.MakeFromOneVector(m, 2), self.offset * t)
 
 

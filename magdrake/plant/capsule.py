@@ -14,23 +14,48 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 
-from ..scenario import CapsuleRobot, Pose
+
+def pose_to_transform(pose) -> RigidTransform:
+    """A pose with ``position`` (m) and ``rpy_deg`` (roll, pitch, yaw in degrees), e.g. a scenario
+    ``Pose``, as a Drake ``RigidTransform``."""
+    return xyz_rpy_deg_to_transform(pose.position, pose.rpy_deg)
 
 
-def pose_to_transform(pose: Pose) -> RigidTransform:
-    """A scenario :class:`Pose` (position m, rpy in degrees) as a Drake ``RigidTransform``."""
-    return RigidTransform(RollPitchYaw(np.radians(pose.rpy_deg)), np.asarray(pose.position, float))
+def xyz_rpy_deg_to_transform(position, rpy_deg) -> RigidTransform:
+    """Position (m) and roll, pitch, yaw (degrees) as a Drake ``RigidTransform``."""
+    return RigidTransform(RollPitchYaw(np.radians(rpy_deg)), np.asarray(position, float))
 
 
-def capsule_volume(cfg: CapsuleRobot) -> float:
-    """Volume (m^3) of the capsule shape: a cylinder of length L - D between two hemispheres."""
-    r = 0.5 * cfg.diameter
-    return float(np.pi * r**2 * max(cfg.length - cfg.diameter, 0.0) + 4.0 / 3.0 * np.pi * r**3)
+@dataclass(frozen=True)
+class CapsuleSpec:
+    """What the plant needs to know of a capsule (SI units; the capsule frame's x axis is its long axis).
+
+    ``buoyancy``: upward force (N) when >= 0, else computed by :func:`capsule_buoyancy`.
+    """
+
+    name: str
+    mass: float
+    inertia_diag: tuple
+    diameter: float
+    length: float
+    magnet_moment: float
+    magnet_axis: tuple = (1.0, 0.0, 0.0)
+    buoyancy: float = 0.0
 
 
-def capsule_buoyancy(cfg: CapsuleRobot, fluid_density: float, gravity_magnitude: float) -> float:
-    """Upward buoyancy (N): ``cfg.buoyancy`` when >= 0, else Archimedes rho g V."""
-    return cfg.buoyancy if cfg.buoyancy >= 0 else fluid_density * gravity_magnitude * capsule_volume(cfg)
+def capsule_volume(spec: CapsuleSpec) -> float:
+    """Volume (m^3) of the capsule shape: a cylinder of length L - D between two hemispheres.
+
+    ``spec``: a :class:`CapsuleSpec` (or anything with ``diameter`` and ``length``)."""
+    r = 0.5 * spec.diameter
+    return float(np.pi * r**2 * max(spec.length - spec.diameter, 0.0) + 4.0 / 3.0 * np.pi * r**3)
+
+
+def capsule_buoyancy(spec: CapsuleSpec, fluid_density: float, gravity_magnitude: float) -> float:
+    """Upward buoyancy (N): ``spec.buoyancy`` when >= 0, else Archimedes rho g V.
+
+    ``spec``: a :class:`CapsuleSpec` (or anything with ``buoyancy``, ``diameter`` and ``length``)."""
+    return spec.buoyancy if spec.buoyancy >= 0 else fluid_density * gravity_magnitude * capsule_volume(spec)
 
 
 @dataclass
@@ -39,7 +64,9 @@ class CapsuleHandle:
     body: object            # RigidBody
     model_instance: object  # ModelInstanceIndex
     moment_B: np.ndarray    # magnet moment in the body frame, A*m^2
-    config: CapsuleRobot
+    spec: CapsuleSpec
+    config: object = None   # the caller's description of this capsule (the builder keeps the scenario
+    #                         entry here); never read by the plant
 
 
 def contact_properties(stiffness: float, dissipation: float, friction: float,
@@ -52,20 +79,20 @@ def contact_properties(stiffness: float, dissipation: float, friction: float,
     return props
 
 
-def add_capsule(plant, cfg: CapsuleRobot, *, friction: float = 0.1, stiffness: float = 2e3,
+def add_capsule(plant, spec: CapsuleSpec, *, friction: float = 0.1, stiffness: float = 2e3,
                 dissipation: float = 5.0) -> CapsuleHandle:
     """Add a capsule robot as a free body; returns its handle (the magnet is at the CoM)."""
-    instance = plant.AddModelInstance(cfg.name)
-    I = RotationalInertia(*cfg.inertia_diag, 0.0, 0.0, 0.0)
-    M = SpatialInertia.MakeFromCentralInertia(cfg.mass, np.zeros(3), I)
-    body = plant.AddRigidBody(cfg.name, instance, M)
-    radius = 0.5 * cfg.diameter
-    cyl = max(cfg.length - cfg.diameter, 1e-6)
+    instance = plant.AddModelInstance(spec.name)
+    I = RotationalInertia(*spec.inertia_diag, 0.0, 0.0, 0.0)
+    M = SpatialInertia.MakeFromCentralInertia(spec.mass, np.zeros(3), I)
+    body = plant.AddRigidBody(spec.name, instance, M)
+    radius = 0.5 * spec.diameter
+    cyl = max(spec.length - spec.diameter, 1e-6)
     X_BG = RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), np.zeros(3))
     shape = Capsule(radius, cyl)
-    plant.RegisterVisualGeometry(body, X_BG, shape, f"{cfg.name}_visual", np.array([0.85, 0.85, 0.9, 1.0]))
-    plant.RegisterCollisionGeometry(body, X_BG, shape, f"{cfg.name}_collision",
+    plant.RegisterVisualGeometry(body, X_BG, shape, f"{spec.name}_visual", np.array([0.85, 0.85, 0.9, 1.0]))
+    plant.RegisterCollisionGeometry(body, X_BG, shape, f"{spec.name}_collision",
                                     contact_properties(stiffness, dissipation, friction))
-    axis = np.asarray(cfg.magnet_axis, float)
-    moment_B = cfg.magnet_moment * axis / np.linalg.norm(axis)
-    return CapsuleHandle(cfg.name, body, instance, moment_B, cfg)
+    axis = np.asarray(spec.magnet_axis, float)
+    moment_B = spec.magnet_moment * axis / np.linalg.norm(axis)
+    return CapsuleHandle(spec.name, body, instance, moment_B, spec)

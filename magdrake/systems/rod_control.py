@@ -47,10 +47,8 @@ Allocation: coils -> bounded least squares currents (``ElectromagnetAllocator``,
 from __future__ import annotations
 
 import copy
-import csv
 import math
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
@@ -62,6 +60,10 @@ from pydrake.systems.framework import LeafSystem
 from ..models.dipole import dipole_field_and_gradient
 from ..models.field_ops import force_matrix, gradient_to_g5
 from ..models.pid import PID, orientation_error
+from ..models.rod_commands import (DIRECTION_COLUMNS, INSERTION_COLUMNS, CommandFileError, CommandTable,
+                                   command_file_header, command_file_row, read_command_file,
+                                   resolve_command_file, write_command_file)
+from ..models.vectors import unit_vector
 
 __all__ = [
     "COMMAND_SIZE",
@@ -93,17 +95,6 @@ COMMAND_SIZE = 4
 #: tip_state layout: tip position (3), tip heading (3), insertion coordinate q (1), controlled
 #: magnet position (3) and world moment (3).
 TIP_STATE_SIZE = 13
-INSERTION_COLUMNS = {"insertion_m_per_s": "velocity", "insertion_m": "position"}
-DIRECTION_COLUMNS = {"field": ("field_x", "field_y", "field_z"),
-                     "heading": ("heading_x", "heading_y", "heading_z")}
-
-
-def _unit(v, what="vector"):
-    v = np.asarray(v, float)
-    n = float(np.linalg.norm(v))
-    if not (math.isfinite(n) and n > 1e-12):
-        raise ValueError(f"{what} must be a finite non-zero 3-vector, got {v.tolist()}")
-    return v / n
 
 
 def angle_deg(a, b) -> np.ndarray:
@@ -122,116 +113,15 @@ def bend_direction(axis, bend_deg: float, plane_deg: float, basis=None) -> np.nd
     unit vectors normal to the axis; default: any right-handed pair).  Negative b bends the
     other way (bidirectional bending).
     """
-    e0 = _unit(axis, "axis")
+    e0 = unit_vector(axis, "axis", dim=3, tol=1e-12)
     if basis is None:
         helper = np.eye(3)[int(np.argmin(np.abs(e0)))]
-        e1 = _unit(np.cross(e0, np.cross(helper, e0)), "basis")
+        e1 = unit_vector(np.cross(e0, np.cross(helper, e0)), "basis", dim=3, tol=1e-12)
         e2 = np.cross(e0, e1)
     else:
         e1, e2 = (np.asarray(b, float) for b in basis)
     b, p = math.radians(bend_deg), math.radians(plane_deg)
     return math.cos(b) * e0 + math.sin(b) * (math.cos(p) * e1 + math.sin(p) * e2)
-
-
-# =============================================================================================
-# Command files
-# =============================================================================================
-class CommandFileError(ValueError):
-    """A command CSV is malformed (names the file, the row and what was expected)."""
-
-
-@dataclass(frozen=True)
-class CommandTable:
-    """A parsed command file: row times (s), insertion commands, directions (N, 3)."""
-
-    times: np.ndarray
-    insertion: np.ndarray
-    directions: np.ndarray
-    insertion_mode: str   # "velocity" (m/s) or "position" (m)
-    direction_kind: str   # "field" or "heading"
-    source: str = ""
-
-    def at(self, t: float) -> np.ndarray:
-        """Zero-order hold: the row with the largest time <= t (the first row before it)."""
-        k = int(np.searchsorted(self.times, t, side="right")) - 1
-        k = min(max(k, 0), len(self.times) - 1)
-        return np.concatenate([[self.insertion[k]], self.directions[k]])
-
-    @property
-    def end_time(self) -> float:
-        return float(self.times[-1])
-
-
-def resolve_command_file(name: str | Path) -> Path:
-    """A command file path: absolute, relative to the working directory, or bundled."""
-    p = Path(name)
-    if p.is_file():
-        return p
-    if not p.is_absolute():
-        bundled = resources.files("magdrake.scenarios") / str(name)
-        if bundled.is_file():
-            return Path(str(bundled))
-    raise FileNotFoundError(f"command file not found: '{name}' (not a file, and not in magdrake/scenarios/)")
-
-
-def read_command_file(path: str | Path) -> CommandTable:
-    """Parse and validate a command CSV (see module docstring); raises :class:`CommandFileError`."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise CommandFileError(f"{path}: cannot read: {exc}") from None
-    rows = [r for r in csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))]
-    if not rows:
-        raise CommandFileError(f"{path}: empty command file (expected a header row)")
-    header = [h.strip() for h in rows[0]]
-    ins = [h for h in header if h in INSERTION_COLUMNS]
-    kinds = [k for k, cols in DIRECTION_COLUMNS.items() if all(c in header for c in cols)]
-    if header[:1] != ["time_s"] or len(ins) != 1 or len(kinds) != 1 or len(header) != 5:
-        raise CommandFileError(
-            f"{path}: header must be time_s, insertion_m_per_s (or insertion_m), field_x, field_y, field_z "
-            f"(or heading_x, heading_y, heading_z); got {header}")
-    cols = [header.index(c) for c in ("time_s", ins[0], *DIRECTION_COLUMNS[kinds[0]])]
-    data = []
-    for i, r in enumerate(rows[1:], start=2):
-        if len(r) != 5:
-            raise CommandFileError(f"{path}: line {i}: expected 5 values, got {len(r)}")
-        try:
-            vals = [float(r[c]) for c in cols]
-        except ValueError:
-            raise CommandFileError(f"{path}: line {i}: values must be numbers, got {r}") from None
-        if not all(math.isfinite(v) for v in vals):
-            raise CommandFileError(f"{path}: line {i}: values must be finite, got {r}")
-        if math.sqrt(sum(v * v for v in vals[2:])) <= 1e-12:
-            raise CommandFileError(f"{path}: line {i}: the direction must be non-zero, got {vals[2:]}")
-        data.append(vals)
-    if not data:
-        raise CommandFileError(f"{path}: no command rows after the header")
-    a = np.array(data)
-    if a[0, 0] != 0.0:
-        raise CommandFileError(f"{path}: the first command must be at time_s = 0, got {a[0, 0]}")
-    bad = np.flatnonzero(np.diff(a[:, 0]) <= 0)
-    if bad.size:
-        raise CommandFileError(f"{path}: time_s must increase strictly; line {bad[0] + 3} has "
-                               f"{a[bad[0] + 1, 0]} after {a[bad[0], 0]}")
-    return CommandTable(a[:, 0].copy(), a[:, 1].copy(), a[:, 2:5].copy(), INSERTION_COLUMNS[ins[0]], kinds[0],
-                        str(path))
-
-
-def _header(insertion_mode: str, direction_kind: str) -> str:
-    ins = {v: k for k, v in INSERTION_COLUMNS.items()}[insertion_mode]
-    return ",".join(["time_s", ins, *DIRECTION_COLUMNS[direction_kind]])
-
-
-def _row(t: float, u) -> str:
-    return ",".join(repr(float(v)) for v in (t, *u))  # repr: the shortest exact round trip
-
-
-def write_command_file(path: str | Path, times, commands, insertion_mode="velocity", direction_kind="field"):
-    """Write rows (times (N,), commands (N, 4)) in the command-file format (exact floats)."""
-    lines = [_header(insertion_mode, direction_kind)]
-    lines += [_row(t, u) for t, u in zip(np.asarray(times, float), np.asarray(commands, float))]
-    Path(path).write_text("\n".join(lines) + "\n")
 
 
 class CommandRecorder:
@@ -240,7 +130,7 @@ class CommandRecorder:
     def __init__(self, path: str | Path, insertion_mode: str, direction_kind: str):
         self.path = Path(path)
         self._file = open(self.path, "w", buffering=1)
-        self._file.write(_header(insertion_mode, direction_kind) + "\n")
+        self._file.write(command_file_header(insertion_mode, direction_kind) + "\n")
         self._last = None
         self.rows = 0
 
@@ -248,7 +138,7 @@ class CommandRecorder:
         u = np.asarray(u, float)
         if self._file is None or (self._last is not None and np.array_equal(u, self._last)):
             return
-        self._file.write(_row(t, u) + "\n")
+        self._file.write(command_file_row(t, u) + "\n")
         self._last = u.copy()
         self.rows += 1
 
@@ -348,7 +238,7 @@ class KeyboardCommandSource(CommandSource):
                  angle_step_deg: float = 5.0, direction_kind: str = "field", initial_bend_deg: float = 0.0,
                  initial_command=None, recorder=None, offset: float = 0.0):
         self.meshcat = meshcat
-        self.axis = _unit(axis, "axis")
+        self.axis = unit_vector(axis, "axis", dim=3, tol=1e-12)
         self.basis = basis
         buttons = set(meshcat.GetButtonNames()) if hasattr(meshcat, "GetButtonNames") else set()
         sliders = set(meshcat.GetSliderNames()) if hasattr(meshcat, "GetSliderNames") else set()
@@ -401,7 +291,7 @@ class OperatorCommandSource(CommandSource):
         self.targets = [(n, np.asarray(p, float)) for n, p in targets]
         if not self.targets:
             raise ValueError("the operator needs at least one target")
-        self.axis = _unit(axis, "axis")
+        self.axis = unit_vector(axis, "axis", dim=3, tol=1e-12)
         self.speed, self.retract_speed = float(speed), float(retract_speed)
         self.home, self.radius = float(home), float(radius)
         self.max_insertion, self.timeout, self.dwell = float(max_insertion), float(timeout), float(dwell)
@@ -476,7 +366,7 @@ class PathFollowingSource(CommandSource):
         self.path = path
         self.q_ref = float(q_ref)
         self.speed = float(speed)
-        d0 = path.tangent_at_arclength(0.0)[0] if initial_direction is None else _unit(initial_direction)
+        d0 = path.tangent_at_arclength(0.0)[0] if initial_direction is None else unit_vector(initial_direction, dim=3, tol=1e-12)
         super().__init__(period, "velocity", "heading", np.concatenate([[0.0], d0]), recorder=recorder,
                          offset=offset)
         self._tip = self.DeclareVectorInputPort("tip_state", TIP_STATE_SIZE)
@@ -845,7 +735,7 @@ class RodController(LeafSystem):
             raise ValueError(f"axial_gain must be >= 0 (N/m), got {axial_gain!r}")
         lat = PID(lkp, lki, lkd, dim=3, derivative_tau=2.0 * self.period, output_limit=max_force,
                   integral_limit=max_force / lki if lki > 0 else None)
-        d0 = _unit(initial_direction, "initial_direction")
+        d0 = unit_vector(initial_direction, "initial_direction", dim=3, tol=1e-12)
         init = _CtrlState(pid, lat, np.zeros(self.rows), d0, np.zeros(5), backend.initial())
         self._state = self.DeclareAbstractState(AbstractValue.Make(init))
         self._command = self.DeclareVectorInputPort("command", COMMAND_SIZE)
@@ -920,7 +810,7 @@ class RodController(LeafSystem):
     def statics_heading(self, q):
         """Unit tip direction of the feed-forward table's rod shape at insertion q (interpolated)."""
         qs, H = self._statics[0], self._statics_heading
-        return _unit(np.array([np.interp(q, qs, H[:, k]) for k in range(3)]), "statics heading")
+        return unit_vector(np.array([np.interp(q, qs, H[:, k]) for k in range(3)]), "statics heading", dim=3, tol=1e-12)
 
     def closest_path_point(self, p):
         """(point, unit tangent, arc length) of the path sample closest to p."""
@@ -947,7 +837,7 @@ class RodController(LeafSystem):
                 # Path guidance: aim at the path, a look-ahead distance ahead (d + e_lat / l_a).
                 c, tan, _ = self.closest_path_point(x[0:3])
                 e = c - x[0:3]
-                aim = _unit(d + (e - (e @ tan) * tan) / self.lookahead, "aimed heading")
+                aim = unit_vector(d + (e - (e @ tan) * tan) / self.lookahead, "aimed heading", dim=3, tol=1e-12)
             tau = s.pid.update(orientation_error(h, aim), self.period)
             if self.feedforward == "statics":
                 tau = tau + self.statics_wrench(float(x[6]))[1]

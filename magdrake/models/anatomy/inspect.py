@@ -30,6 +30,7 @@ from .io import (
     tet_boundary_faces,
     tet_signed_volumes,
 )
+from .mesh_queries import boundary_loops, count_components, edge_face_counts, winding_consistent
 
 __all__ = [
     "Opening",
@@ -113,43 +114,6 @@ class VolumeReport:
 
 
 # ----------------------------------------------------------------------------------------------
-def edge_face_counts(faces: np.ndarray):
-    """Unique undirected edges (sorted index pairs) and the number of faces using each."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    es = np.sort(e, axis=1)
-    uniq, counts = np.unique(es, axis=0, return_counts=True)
-    return uniq, counts
-
-
-def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
-    """Vertex index cycles of the boundary (edges used by exactly one face), in order."""
-    f = np.asarray(faces, dtype=np.int64)
-    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    uniq, counts = edge_face_counts(f)
-    bset = {tuple(x) for x in uniq[counts == 1]}
-    bdir = [tuple(d) for d in directed if (min(d), max(d)) in bset]
-    nxt: dict[int, list[int]] = {}
-    for a, b in bdir:
-        nxt.setdefault(a, []).append(b)
-    loops = []
-    used: set[tuple[int, int]] = set()
-    for a0, b0 in bdir:
-        if (a0, b0) in used:
-            continue
-        loop = [a0]
-        a, b = a0, b0
-        used.add((a, b))
-        while b != a0:
-            loop.append(b)
-            cands = [c for c in nxt.get(b, []) if (b, c) not in used]
-            if not cands:
-                break
-            a, b = b, cands[0]
-            used.add((a, b))
-        loops.append(np.array(loop, dtype=np.int64))
-    return loops
-
-
 def _opening_of(vertices: np.ndarray, loop: np.ndarray) -> Opening:
     p = vertices[loop]
     c = p.mean(axis=0)
@@ -160,33 +124,6 @@ def _opening_of(vertices: np.ndarray, loop: np.ndarray) -> Opening:
         normal=vt[-1],
         n_edges=len(loop),
     )
-
-
-def count_components(n_vertices: int, faces: np.ndarray) -> int:
-    """Number of connected components of the faces (through shared vertices)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    f = np.asarray(faces, dtype=np.int64)
-    used = np.unique(f)
-    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices, n_vertices))
-    _, labels = connected_components(g, directed=False)
-    return int(len(np.unique(labels[used])))
-
-
-def _winding_consistent(faces: np.ndarray) -> bool:
-    """Every manifold interior edge is traversed once in each direction by its two faces."""
-    f = np.asarray(faces, dtype=np.int64)
-    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    uniq, inv, counts = np.unique(np.sort(directed, axis=1), axis=0, return_inverse=True,
-                                  return_counts=True)
-    inv = inv.ravel()
-    forward = (directed[:, 0] < directed[:, 1]).astype(int)
-    n_forward = np.bincount(inv, weights=forward, minlength=len(uniq))
-    two = counts == 2
-    return bool(np.all(n_forward[two] == 1))
 
 
 def inspect_surface(mesh, *, size_limits=DEFAULT_SIZE_LIMITS_M) -> MeshReport:
@@ -213,7 +150,7 @@ def inspect_surface(mesh, *, size_limits=DEFAULT_SIZE_LIMITS_M) -> MeshReport:
     used = np.unique(f)
     chi = int(len(used) - len(uniq_e) + len(f))
     n_comp = count_components(len(v), f)
-    winding = _winding_consistent(f)
+    winding = winding_consistent(f)
     watertight = n_boundary == 0 and n_nonmanifold == 0
     genus = None
     if n_nonmanifold == 0 and winding:
@@ -340,7 +277,7 @@ def inspect_volume(
     b_edges, b_counts = edge_face_counts(bf)
     b_watertight = bool(np.all(b_counts == 2))
     b_genus = None
-    if b_watertight and _winding_consistent(bf):
+    if b_watertight and winding_consistent(bf):
         chi = len(np.unique(bf)) - len(b_edges) + len(bf)
         comps = count_components(len(v), bf)
         if (2 * comps - chi) % 2 == 0:
@@ -435,9 +372,9 @@ def repair_surface(mesh):
     m.remove_unreferenced_vertices()
     if len(m.vertices) != n:
         actions.append(f"removed {n - len(m.vertices)} unreferenced vertices")
-    if not _winding_consistent(np.asarray(m.faces)):
+    if not winding_consistent(np.asarray(m.faces)):
         trimesh.repair.fix_winding(m)
-        if _winding_consistent(np.asarray(m.faces)):
+        if winding_consistent(np.asarray(m.faces)):
             actions.append("made face winding consistent")
         else:
             actions.append("could not make the winding consistent (non-orientable or non-manifold)")

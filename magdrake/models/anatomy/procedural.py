@@ -35,6 +35,7 @@ import numpy as np
 
 from .meshing import boundary_faces, extrude_shell, lumen_surface, tet_volumes
 from .sdf import Opening, TubeBranch, TubeNetwork
+from ..vectors import unit_vector
 
 __all__ = [
     "ANATOMY_NAMES",
@@ -336,11 +337,6 @@ def _extension(p_end: np.ndarray, direction: np.ndarray, r: float) -> np.ndarray
     return np.array([[*(p_end + 1.5 * r * direction), r]])
 
 
-def _unit(v) -> np.ndarray:
-    v = np.asarray(v, float)
-    return v / np.linalg.norm(v)
-
-
 # ----------------------------------------------------------------------------- tubular pipeline
 @dataclass
 class _Spec:
@@ -386,7 +382,7 @@ def _build_tubular(name: str, p, spec: _Spec) -> Anatomy:
         tets=tets,
         branches=branches,
         targets={k: Target(k, np.asarray(v[0], float), int(v[1]), v[2]) for k, v in spec.targets.items()},
-        entry_points={k: EntryPoint(k, np.asarray(v[0], float), _unit(v[1]), int(v[2])) for k, v in spec.entries.items()},
+        entry_points={k: EntryPoint(k, np.asarray(v[0], float), unit_vector(v[1]), int(v[2])) for k, v in spec.entries.items()},
         info=ainfo,
     )
 
@@ -446,7 +442,7 @@ def _aortic_arch_spec(p: AorticArchParams) -> _Spec:
         k = int(np.argmin(np.abs(phi - a)))
         origin = arc[k]
         radial = np.array([np.cos(phi[k]), 0.0, np.sin(phi[k])])
-        d = _unit(radial + p.branch_vertical_bias * np.array([0, 0, 1.0]))
+        d = unit_vector(radial + p.branch_vertical_bias * np.array([0, 0, 1.0]))
         r = dia / 2
         bp, br = _line(origin, origin + p.branch_length * d, r, r, ds)
         tubes.append(TubeBranch(bname, bp, br, 0, n_desc - 1 + k, 1, p.blend, extension_end=_extension(bp[-1], d, r)))
@@ -524,7 +520,7 @@ def _bronchial_tree_spec(p: BronchialTreeParams) -> _Spec:
         if tgt is not None:
             pos = pts[-1] - p.target_offset_from_end * direction
             v = pts[-1] - pts[0]
-            defl = float(np.degrees(np.arccos(np.clip(_unit(v) @ axis, -1, 1))))
+            defl = float(np.degrees(np.arccos(np.clip(unit_vector(v) @ axis, -1, 1))))
             targets[tgt] = (pos, bi, defl)
     return _Spec(tubes, openings, obranch, dict(sorted(targets.items())), entries)
 
@@ -545,10 +541,10 @@ def _stomach_spec(p: StomachParams) -> _Spec:
     shift = -e_top  # origin at the cardia entry
     pts = pts + shift
     e_top, e_bot = e_top + shift, e_bot + shift
-    t_end = _unit(pts[-1] - pts[-4])
+    t_end = unit_vector(pts[-1] - pts[-4])
     sac = TubeBranch("sac", pts, rad, -1, 0, 0, 0.0, extension_end=_extension(pts[-1], t_end, rad[-1]))
     re = p.esophagus_diameter / 2
-    ed = _unit(e_bot - e_top)
+    ed = unit_vector(e_bot - e_top)
     ep, er = _line(e_top, e_bot, re, re, 0.001)
     # the oesophagus joins the sac at the centerline point nearest its lower end
     k = int(np.argmin(np.linalg.norm(pts - e_bot, axis=1)))
@@ -577,7 +573,7 @@ def _fillet(path: np.ndarray, radius: float, ds: float) -> np.ndarray:
     out = [path[0]]
     for i in range(1, len(path) - 1):
         a, b, c = path[i - 1], path[i], path[i + 1]
-        u, v = _unit(b - a), _unit(c - b)
+        u, v = unit_vector(b - a), unit_vector(c - b)
         turn = np.arccos(np.clip(u @ v, -1, 1))
         if turn < 1e-6:
             out.append(b)
@@ -616,7 +612,7 @@ def _build_phantom(p: VascularPhantomParams) -> Anatomy:
             on_edge = abs(e[0]) < 1e-12 or abs(e[0] - L) < 1e-12 or abs(e[1] + W / 2) < 1e-12 or abs(e[1] - W / 2) < 1e-12
             if on_edge:
                 nb = q[1] if end == 0 else q[-2]
-                out = _unit(e - nb)
+                out = unit_vector(e - nb)
                 exits.append((i, end, e.copy(), out))
                 q = np.vstack([e + out * 2 * p.channel_width, q]) if end == 0 else np.vstack([q, e + out * 2 * p.channel_width])
         ext_paths.append(q)

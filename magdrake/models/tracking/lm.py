@@ -39,6 +39,7 @@ from .measurement import (
     tangent_basis,
     valid_rows,
 )
+from ..vectors import unit_vector
 
 __all__ = [
     "LmResult",
@@ -261,13 +262,6 @@ def _check_rows(model, rows):
         raise ValueError(f"need at least {model.n_tangent} valid measurement rows, got {int(rows.sum())}")
 
 
-def _unit(v, name, dim):
-    v = np.array(v, dtype=float).reshape(-1)
-    if v.shape != (dim,) or not np.all(np.isfinite(v)) or not np.linalg.norm(v) > 0:
-        raise ValueError(f"{name} must be a finite non-zero ({dim},) vector, got {v!r}")
-    return v / np.linalg.norm(v)
-
-
 def _vec3(v, name):
     v = np.array(v, dtype=float).reshape(-1)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
@@ -289,7 +283,7 @@ def solve_magnet_pose(model: MagnetOnRobotModel, readings, position0, direction0
     z, rows, w = _prepare(model, readings, noise_std, mask)
     _check_rows(model, rows)
     ev, re = _magnet_problem(model, z, rows, w)
-    x0 = (_vec3(position0, "position0"), _unit(direction0, "direction0", 3))
+    x0 = (_vec3(position0, "position0"), unit_vector(direction0, "direction0", dim=3))
     x, r, J, it, ok, st = levenberg_marquardt(ev, re, x0, x_norm=_x_norm, max_iterations=max_iterations,
                                               ftol=ftol, xtol=xtol, gtol=gtol, lambda0=lambda0)
     return _finish(model, x, r, J, rows, it, ok, st, 1, nis_probability, t)
@@ -303,7 +297,7 @@ def solve_sensor_pose(model: SensorOnRobotModel, readings, position0, quaternion
     z, rows, w = _prepare(model, readings, noise_std, mask)
     _check_rows(model, rows)
     ev, re = _sensor_problem(model, z, rows, w)
-    x0 = (_vec3(position0, "position0"), _unit(quaternion0, "quaternion0", 4))
+    x0 = (_vec3(position0, "position0"), unit_vector(quaternion0, "quaternion0", dim=4))
     x, r, J, it, ok, st = levenberg_marquardt(ev, re, x0, x_norm=_x_norm, max_iterations=max_iterations,
                                               ftol=ftol, xtol=xtol, gtol=gtol, lambda0=lambda0)
     return _finish(model, x, r, J, rows, it, ok, st, 1, nis_probability, t)
@@ -486,7 +480,7 @@ class DipoleLmTracker(_LmTracker):
             if initial_direction is None:
                 raise ValueError("initial_direction is required with initial_position")
             initial = (_vec3(initial_position, "initial_position"),
-                       _unit(initial_direction, "initial_direction", 3))
+                       unit_vector(initial_direction, "initial_direction", dim=3))
         super().__init__(model, noise_std=noise_std, bounds=bounds, initial=initial,
                          n_starts=n_starts, start_method=start_method, seed=seed,
                          restart_on_failure=restart_on_failure, nis_probability=nis_probability,
@@ -520,7 +514,7 @@ class SensorPoseLmTracker(_LmTracker):
             if initial_quaternion is None:
                 raise ValueError("initial_quaternion is required with initial_position")
             initial = (_vec3(initial_position, "initial_position"),
-                       _unit(initial_quaternion, "initial_quaternion", 4))
+                       unit_vector(initial_quaternion, "initial_quaternion", dim=4))
         super().__init__(model, noise_std=noise_std, bounds=bounds, initial=initial,
                          n_starts=n_starts, start_method=start_method, seed=seed,
                          restart_on_failure=restart_on_failure, nis_probability=nis_probability,

@@ -299,7 +299,8 @@ def valid_rows(readings, mask=None):
     return rows
 
 
-def _as_points(a, name, n=None):
+def as_points(a, name, n=None):
+    """``a`` as a float (n, 3) array of points (ValueError naming ``name`` otherwise)."""
     a = np.asarray(a, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3 or (n is not None and a.shape[0] != n):
         exp = f"({n}, 3)" if n is not None else "(n, 3)"
@@ -309,7 +310,8 @@ def _as_points(a, name, n=None):
     return a
 
 
-def _as_rotations(R, n, name="sensor_orientations"):
+def as_rotations(R, n, name="sensor_orientations"):
+    """``R`` as n rotation matrices (n, 3, 3); identities when None."""
     if R is None:
         return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     R = np.asarray(R, dtype=float)
@@ -410,8 +412,8 @@ def _magnet_eval(P, Mh, moment_magnitude, S, R, want_jac):
 
 
 def _magnet_args(position, direction, moment_magnitude, sensor_positions, sensor_orientations):
-    S = _as_points(sensor_positions, "sensor_positions")
-    R = _as_rotations(sensor_orientations, S.shape[0])
+    S = as_points(sensor_positions, "sensor_positions")
+    R = as_rotations(sensor_orientations, S.shape[0])
     P, Mh, single = _pose_batch(position, direction, 3, "direction")
     if not (np.isfinite(moment_magnitude) and moment_magnitude > 0):
         raise ValueError(f"moment_magnitude must be finite and > 0 (A m^2), got {moment_magnitude}")
@@ -487,8 +489,8 @@ def _sensor_eval(P, Q, C, Mc, want_jac):
 
 
 def _sensor_args(position, quaternion, coil_positions, coil_moments):
-    C = _as_points(coil_positions, "coil_positions")
-    Mc = _as_points(coil_moments, "coil_moments", C.shape[0])
+    C = as_points(coil_positions, "coil_positions")
+    Mc = as_points(coil_moments, "coil_moments", C.shape[0])
     P, Q, single = _pose_batch(position, quaternion, 4, "quaternion")
     _as_quaternion(Q, "quaternion")
     if not np.all(np.isfinite(P)):
@@ -549,11 +551,11 @@ class MagnetOnRobotModel:
     n_orientation = 3
 
     def __init__(self, sensor_positions, moment_magnitude, sensor_orientations=None):
-        self.sensor_positions = _as_points(sensor_positions, "sensor_positions")
+        self.sensor_positions = as_points(sensor_positions, "sensor_positions")
         n = self.sensor_positions.shape[0]
         if n == 0:
             raise ValueError("sensor_positions must contain at least one sensor")
-        self.sensor_orientations = _as_rotations(sensor_orientations, n)
+        self.sensor_orientations = as_rotations(sensor_orientations, n)
         self._identity = bool(np.all(self.sensor_orientations == np.eye(3)))
         mm = float(moment_magnitude)
         if not (np.isfinite(mm) and mm > 0):
@@ -625,10 +627,10 @@ class SensorOnRobotModel:
     n_orientation = 4
 
     def __init__(self, coil_positions, coil_moments):
-        self.coil_positions = _as_points(coil_positions, "coil_positions")
+        self.coil_positions = as_points(coil_positions, "coil_positions")
         if self.coil_positions.shape[0] == 0:
             raise ValueError("coil_positions must contain at least one coil")
-        self.coil_moments = _as_points(coil_moments, "coil_moments", self.coil_positions.shape[0])
+        self.coil_moments = as_points(coil_moments, "coil_moments", self.coil_positions.shape[0])
 
     @property
     def n_coils(self):
@@ -704,14 +706,14 @@ def subtract_background(readings, backgrounds, *, sensor_positions=None, sensor_
     n = z.shape[0]
     if frame not in ("sensor", "world"):
         raise ValueError(f"frame must be 'sensor' or 'world', got {frame!r}")
-    R = _as_rotations(sensor_orientations, n)
+    R = as_rotations(sensor_orientations, n)
     items: Sequence = backgrounds if isinstance(backgrounds, (list, tuple)) else [backgrounds]
     total = np.zeros((n, 3))
     for k, item in enumerate(items):
         if callable(item):
             if sensor_positions is None:
                 raise ValueError("sensor_positions is required when a background is a callable")
-            S = _as_points(sensor_positions, "sensor_positions", n)
+            S = as_points(sensor_positions, "sensor_positions", n)
             bw = np.asarray(item(S), dtype=float)
             if bw.shape != (n, 3):
                 raise ValueError(f"background callable {k} must return shape ({n}, 3), got {bw.shape}")

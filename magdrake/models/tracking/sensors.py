@@ -16,7 +16,7 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from .measurement import _as_points, _as_rotations, per_sensor_array
+from .measurement import as_points, as_rotations, per_sensor_array
 
 __all__ = ["SensorArray", "grid_positions", "ring_positions", "ring_orientations"]
 
@@ -87,11 +87,11 @@ class SensorArray:
     rng: np.random.Generator = field(init=False, repr=False)
 
     def __post_init__(self):
-        self.positions = _as_points(self.positions, "positions")
+        self.positions = as_points(self.positions, "positions")
         n = self.positions.shape[0]
         if n == 0:
             raise ValueError("positions must contain at least one sensor")
-        self.orientations = _as_rotations(self.orientations, n, "orientations")
+        self.orientations = as_rotations(self.orientations, n, "orientations")
         self.noise_std = per_sensor_array(self.noise_std, n, "noise_std")
         if not np.all(np.isfinite(self.noise_std)) or np.any(self.noise_std < 0):
             raise ValueError("noise_std must be finite and >= 0 (T)")

@@ -1,0 +1,37 @@
+"""What the scenario benchmarks share: the scenario lists and a CPU clock around the simulation loop.
+
+Imported by ``scenarios.py`` and ``step_breakdown.py`` (run from ``benchmarks/`` or as
+``python benchmarks/<script>.py``), so neither imports the other.
+"""
+from __future__ import annotations
+
+import time
+
+from pydrake.systems.analysis import Simulator
+
+CAPSULE_SCENARIOS = ["demo_capsule_helmholtz", "validation2_capsule_hm_coils", "capsule_em_hover",
+                     "case3_single_arm", "case3_dual_arm", "case3_dual_arm_two_capsules", "case3_dual_arm_tracking"]
+ROD_SCENARIOS = ["validation1_phantom", "case1_bronchoscopy_basic", "case1_bronchoscopy_design1",
+                 "case1_bronchoscopy_design2"]
+
+
+class CpuClock:
+    """Context manager: process CPU seconds spent inside Simulator.AdvanceTo (``.cpu``)."""
+
+    def __enter__(self):
+        self.cpu = 0.0
+        self._orig = orig = Simulator.AdvanceTo
+
+        def advance(sim, t_end):
+            c0 = time.process_time()
+            try:
+                return orig(sim, t_end)
+            finally:
+                self.cpu += time.process_time() - c0
+
+        Simulator.AdvanceTo = advance
+        return self
+
+    def __exit__(self, *exc):
+        Simulator.AdvanceTo = self._orig
+        return False

@@ -38,6 +38,7 @@ from .models.field_sources import DipoleSource
 from .models.vectors import unit_vector
 from .plant.capsule import CapsuleHandle, CapsuleSpec, add_capsule, capsule_buoyancy, contact_properties, pose_to_transform
 from .systems.csv_logger import CsvLogger
+from .systems.events import Event
 from .systems.magnetic_wrench import MagneticWrench, RobotMagnet, SourceBinding
 from .systems.robot_pose import RobotPoses
 from .systems.signals import CapsuleStateSignals, FluidForces
@@ -49,18 +50,13 @@ class BuildError(ValueError):
 
 
 @dataclass
-class Event:
-    time: float
-    kind: str
-    detail: str
-
-    def as_dict(self):
-        return {"time": self.time, "kind": self.kind, "detail": self.detail}
-
-
-@dataclass
 class EventLog:
-    """Warnings raised while running (saturation, singularity, workspace exit, ...)."""
+    """Build-time diagnostics (an infeasible initial allocation, a rank-deficient layout, ...).
+
+    Events raised while running (saturation, singularity, tracking, ...) are Context state of the
+    systems that raise them (:mod:`magdrake.systems.events`); ``runner.run_events`` reports these
+    build-time ones first, then those gathered from the run's context.
+    """
 
     events: list = field(default_factory=list)
     _seen: set = field(default_factory=set)
@@ -719,10 +715,10 @@ def check_build(scenario: sc.Scenario, meshcat=None) -> dict:
             set_initial_conditions(sim, root)
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 simulator.Initialize()
-                sim.logger.write_row(sim.logger.GetMyContextFromRoot(root))  # no-op if Initialize logged t = 0
+                sim.logger.write_row(sim.logger.GetMyMutableContextFromRoot(root))  # the row at t = 0
         except (ValueError, RuntimeError, ArithmeticError) as exc:
             raise BuildError(f"the initial state cannot be evaluated: {_describe_failure(exc)}") from None
-        data = sim.logger.data()
+        data = sim.logger.data(sim.logger.GetMyContextFromRoot(root))
         cols = sim.logger.columns
         physical = [k for k, c in enumerate(cols) if c.endswith(("_T", "_N", "_Nm")) or c.endswith(("x_m", "y_m", "z_m"))
                     and ".estimated_" not in c and ".sampled_" not in c and ".desired_" not in c]

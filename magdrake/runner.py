@@ -31,6 +31,7 @@ import numpy as np
 from . import scenario as sc
 from .analysis.metrics import pose_error_stats
 from .scenario_io import scenario_to_yaml
+from .systems.events import Event, gather_events, leaf_systems
 
 #: Every value ``metrics.json``'s ``status`` takes.
 STATUSES = ("ok", "diverged", "left_workspace", "estimator_stalled", "interrupted", "failed")
@@ -105,7 +106,7 @@ def _finite_monitor(sim, root_context, state: dict):
                 state["left_workspace"] = (f"robot '{name}' left the workspace at t = {context.get_time():.6g} s "
                                            f"(|p| = {np.linalg.norm(p):.3g} m > simulation.workspace_radius = "
                                            f"{radius} m)")
-                sim.events.add(context.get_time(), "workspace", state["left_workspace"], once_key=f"ws:{name}")
+                state.setdefault("run_events", []).append(Event(context.get_time(), "workspace", state["left_workspace"]))
                 return EventStatus.ReachedTermination(sim.diagram, state["left_workspace"])
         return ok
 
@@ -238,7 +239,7 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             sim_wall0 = time.perf_counter()
             status, message = _simulate(sim, simulator, root, state, progress, wall0)
             if status == "ok":
-                sim.logger.write_row(sim.logger.GetMyContextFromRoot(root))  # final row at the end time
+                sim.logger.write_row(sim.logger.GetMyMutableContextFromRoot(root))  # final row at the end time
             metrics["status"], metrics["message"] = status, message
             sim_wall = time.perf_counter() - sim_wall0
             metrics["simulate_wall_time_s"] = sim_wall
@@ -266,7 +267,7 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             wall = time.perf_counter() - wall0
             metrics["wall_time_s"] = wall
             if sim is not None:
-                _finish(sim, sim_context, scenario, metrics, out_dir)
+                _finish(sim, sim_context, scenario, metrics, out_dir, state)
             write_json(out_dir / "metrics.json", metrics)
     return metrics
 
@@ -303,7 +304,7 @@ def _simulate(sim, simulator, root, state: dict, progress, wall0) -> tuple[str, 
             return "diverged", state["diverged"]
         if "left_workspace" in state:
             return "left_workspace", state["left_workspace"]
-        for e in sim.events.events:
+        for e in gather_events(sim.diagram, root):
             if e.kind in STOPPING_EVENTS:
                 return STOPPING_EVENTS[e.kind], f"t = {e.time:.6g} s: {e.detail}"
         if env is not None and env.sheaths:
@@ -313,11 +314,25 @@ def _simulate(sim, simulator, root, state: dict, progress, wall0) -> tuple[str, 
     return "ok", ""
 
 
-def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path) -> None:
+def run_events(sim, root_context, state: dict | None = None) -> list:
+    """The run's events, in order: the build-time ones (``sim.events``), then those of the run,
+    gathered from the systems' Context state (and the run loop's own, e.g. a workspace exit)."""
+    during = [] if root_context is None else gather_events(sim.diagram, root_context)
+    during = sorted(during + list((state or {}).get("run_events", [])), key=lambda e: e.time)
+    return list(sim.events.events) + during
+
+
+def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path, state: dict | None = None) -> None:
     """Close the log, compute the metrics and save the replay; never loses the run."""
+    if sim_context is not None:  # sinks that record the last control tick at the end (command recorder)
+        for system in leaf_systems(sim.diagram):
+            if hasattr(system, "finish_run"):
+                system.finish_run(system.GetMyMutableContextFromRoot(sim_context))
     sim.logger.close()
     try:
-        metrics["robots"] = compute_metrics(sim, sim.logger.data())
+        data = (sim.logger.data(sim.logger.GetMyContextFromRoot(sim_context)) if sim_context is not None
+                else np.zeros((0, len(sim.logger.columns))))
+        metrics["robots"] = compute_metrics(sim, data)
         mon = sim.handles.get("contact_monitor")
         if mon is not None and sim_context is not None:
             for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.simulation.time_step).items():
@@ -332,4 +347,4 @@ def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path) -> None:
         except Exception as exc:  # never lose the run over the replay
             metrics["events"].append({"time": metrics["sim_time_s"], "kind": "replay",
                                       "detail": f"could not write replay.html: {exc}"})
-    metrics["events"] = [e.as_dict() for e in sim.events.events] + metrics["events"]
+    metrics["events"] = [e.as_dict() for e in run_events(sim, sim_context, state)] + metrics["events"]

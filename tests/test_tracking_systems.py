@@ -23,10 +23,10 @@ from scipy.spatial.transform import Rotation
 
 from magdrake.actuators import CoilSetSource
 from magdrake.analysis.crlb import magnet_crlb
-from magdrake.builder import EventLog
 from magdrake.models.electromagnet import Electromagnet
 from magdrake.models.tracking import SensorArray, dipole_prior, grid_positions
 from magdrake.systems.estimators import DipoleEkfEstimator, DipoleLmEstimator
+from magdrake.systems.events import gather_events
 from magdrake.systems.magnetic_wrench import RobotMagnet, SourceBinding
 from magdrake.systems.robot_pose import RobotPoses
 from magdrake.systems.sensor_array import MagneticSensorArray
@@ -47,7 +47,7 @@ def make_coil_source():
 
 
 def build(*, array, omega=W, velocity=V, coil_current=None, estimators=("ekf", "lm"),
-          subtract=True, prior_offset=(0.005, -0.004, 0.003), prior_std=0.01, events=None,
+          subtract=True, prior_offset=(0.005, -0.004, 0.003), prior_std=0.01, events=True,
           lm_kwargs=None, ekf_kwargs=None):
     """Diagram: plant (free magnet) -> sensor array -> estimators; RobotPoses for the truth."""
     b = DiagramBuilder()
@@ -90,6 +90,11 @@ def build(*, array, omega=W, velocity=V, coil_current=None, estimators=("ekf", "
     plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.asarray(omega, float), np.asarray(velocity, float)))
     sim.Initialize()
     return types.SimpleNamespace(sim=sim, ctx=ctx, plant=plant, body=body, sa=sa, rp=rp, est=est)
+
+
+def events_of(s):
+    """The estimators' events of the run in ``s`` (Context state)."""
+    return gather_events(s.sim.get_system(), s.ctx)
 
 
 def out(system, port, ctx):
@@ -239,8 +244,7 @@ def test_noise_free_recovery():
 
 def test_tracking_accuracy_against_crlb():
     arr = SensorArray.planar_grid(4, 4, 0.1, noise_std=SIGMA, sample_rate=RATE, seed=5)
-    events = EventLog()
-    s = build(array=arr, events=events)
+    s = build(array=arr)
     trace_p = []
     log = run(s, 600, after_each=lambda k, s: trace_p.append(
         np.trace(out(s.est["ekf"], "pose_covariance", s.ctx).reshape(6, 6)[:3, :3])))
@@ -265,7 +269,7 @@ def test_tracking_accuracy_against_crlb():
     nis_ekf = log["ekf_nis"][100:]
     assert np.all(nis_ekf[:, 1] == 48)
     assert 0.85 < nis_ekf[:, 0].mean() / 48 < 1.15
-    assert events.count("tracking") == 0  # no false alarms
+    assert not [e for e in events_of(s) if e.kind == "tracking"]  # no false alarms
     # the reported LM covariance matches the CRLB at the last pose (Gauss-Newton information)
     C = out(s.est["lm"], "covariance", s.ctx).reshape(5, 5)
     last = magnet_crlb(log["true"][-1, :3], log["true"][-1, 3:], MAG, arr.positions, SIGMA)
@@ -276,12 +280,12 @@ def test_tracking_accuracy_against_crlb():
 
 def test_actuator_background_subtraction():
     arr = SensorArray.planar_grid(4, 4, 0.1, noise_std=SIGMA, sample_rate=RATE, seed=8)
-    events = EventLog()
-    res = {}
+    res, events = {}, []
     for subtract in (True, False):
-        s = build(array=arr, coil_current=5.0, subtract=subtract, events=events, estimators=("lm",),
+        s = build(array=arr, coil_current=5.0, subtract=subtract, estimators=("lm",),
                   lm_kwargs=dict(name=f"lm_sub{int(subtract)}"))
         res[subtract] = run(s, 300)
+        events += events_of(s)
     log = res[True]
     crlb_p, _ = crlb_along(log, arr)
     rms_sub = np.sqrt(np.mean(position_errors(log, "lm") ** 2))
@@ -290,7 +294,7 @@ def test_actuator_background_subtraction():
     e_raw = position_errors(res[False], "lm")
     assert np.median(e_raw) > 10 * crlb_p
     assert np.median(res[False]["lm_nis"][:, 0]) > 10 * 43
-    kinds = [(e.kind, e.detail.split(":")[0]) for e in events.events]
+    kinds = [(e.kind, e.detail.split(":")[0]) for e in events]
     assert ("tracking", "lm_sub0") in kinds and ("tracking", "lm_sub1") not in kinds
 
 
@@ -350,7 +354,6 @@ def test_dead_saturated_and_nan_sensors_are_excluded():
 
 def test_nis_event_on_jump_and_on_overconfident_prior():
     arr = SensorArray.planar_grid(4, 4, 0.1, noise_std=SIGMA, sample_rate=RATE, seed=4)
-    events = EventLog()
     t_jump = 0.2
 
     def jump(k, s):
@@ -359,18 +362,17 @@ def test_nis_event_on_jump_and_on_overconfident_prior():
             X = s.plant.EvalBodyPoseInWorld(pc, s.body)
             s.plant.SetFreeBodyPose(pc, s.body, RigidTransform(X.rotation(), X.translation() + [0.015, 0.0, 0.0]))
 
-    s = build(array=arr, events=events, estimators=("ekf",), ekf_kwargs=dict(sigma_a=0.5, sigma_omega=1.0))
+    s = build(array=arr, estimators=("ekf",), ekf_kwargs=dict(sigma_a=0.5, sigma_omega=1.0))
     log = run(s, 260, after_each=jump)
-    ev = [e for e in events.events if e.kind == "tracking"]
+    ev = [e for e in events_of(s) if e.kind == "tracking"]
     assert len(ev) >= 1
     assert t_jump <= ev[0].time < t_jump + 0.01  # raised right after the jump, never before
     assert "NIS" in ev[0].detail and "ekf" in ev[0].detail
     assert log["ekf_nis"][int(t_jump * RATE), 0] > 10 * 48
     # overconfident wrong prior: 20 mm off with 0.1 mm standard deviation
-    events = EventLog()
-    s = build(array=arr, events=events, estimators=("ekf",), prior_offset=(0.02, 0.0, 0.0), prior_std=1e-4)
+    s = build(array=arr, estimators=("ekf",), prior_offset=(0.02, 0.0, 0.0), prior_std=1e-4)
     run(s, 20)
-    ev = [e for e in events.events if e.kind == "tracking"]
+    ev = [e for e in events_of(s) if e.kind == "tracking"]
     assert len(ev) == 1 and ev[0].time < 5e-3
 
 

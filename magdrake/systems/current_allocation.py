@@ -4,8 +4,8 @@ At the control rate, with B_bar(p) the per-ampere [b; g] matrix of the coils at 
 (eq. 9) and m the robot moment, it solves the bounded least-squares problem
 min |W (M(m) B_bar I - y*)|^2 s.t. |I_j| <= limit_j (``models.allocation.ElectromagnetAllocator``),
 for targets y* = [b*; f*] (b* = field_magnitude x b_hat*, open-loop heading) or [tau*; f*].
-Saturation, rank deficiency and infeasible targets are reported as events, never clipped
-silently.
+Saturation, rank deficiency and infeasible targets are reported as events (Context state,
+:mod:`magdrake.systems.events`, added in the update), never clipped silently.
 
 Ports
 -----
@@ -22,6 +22,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from ..models.allocation import ElectromagnetAllocator
+from .events import EventWriter, declare_event_state
 
 
 @dataclass
@@ -32,15 +33,17 @@ class _State:
 
 class ElectromagnetAllocation(LeafSystem):
     def __init__(self, source, allocator: ElectromagnetAllocator, moment: float, *, period: float, offset: float,
-                 field_magnitude: float | None = None, events=None, name: str = "coils"):
+                 field_magnitude: float | None = None, events: bool = True, name: str = "coils"):
         super().__init__()
         self._src = source
         self._alloc = allocator
         self._moment = float(moment)
         self._period = float(period)
         self._bmag = field_magnitude
-        self._events = events
+        self._events = bool(events)
         self._name = name
+        if self._events:
+            declare_event_state(self)
         n = source.n_inputs
         self._targets = self.DeclareVectorInputPort("targets", 6)
         self._poses = self.DeclareVectorInputPort("poses", 6)
@@ -63,14 +66,15 @@ class ElectromagnetAllocation(LeafSystem):
         B_bar = per_unit(pose[:3]) if per_unit is not None else self._src.actuation_matrix(pose[:3])
         res = self._alloc.solve(B_bar, self._moment * pose[3:], y)
         t = context.get_time()
-        if self._events is not None:
+        if self._events:
+            events = EventWriter(self, context, state)
             if res.saturated_indices is not None and len(res.saturated_indices):
                 names = [self._src.input_names[j] for j in res.saturated_indices]
-                self._events.add(t, "saturation", f"{self._name}: currents at their limits for {names} "
+                events.add(t, "saturation", f"{self._name}: currents at their limits for {names} "
                                  f"(unconstrained request {res.peak_current_ratio:.3g}x the limit)",
                                  once_key=f"sat:{self._name}:{int(t)}")
             if res.rank < res.n_targets:
-                self._events.add(t, "actuation_rank", f"{self._name}: actuation matrix rank {res.rank} < "
+                events.add(t, "actuation_rank", f"{self._name}: actuation matrix rank {res.rank} < "
                                  f"{res.n_targets} targets: not every target can be met", once_key=f"rank:{self._name}")
         diagnostics = np.array([res.rank, res.condition_number, res.relative_residual,
                                 len(res.saturated_indices) if res.saturated_indices is not None else 0], float)

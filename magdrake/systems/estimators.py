@@ -24,15 +24,15 @@ Filter / warm-start state lives in the context (abstract state); the Python obje
 hidden state between steps.
 
 Divergence events: when ``NIS > chi2.ppf(nis_probability, dof)`` for ``nis_consecutive``
-consecutive samples, ``events.add(t, "tracking", detail, once_key=...)`` is called once per
-episode (re-armed when NIS falls below the threshold; at most one event per simulated second).
+consecutive samples, one "tracking" event is added to the estimator's event state (Context
+state, :mod:`magdrake.systems.events`) per episode (re-armed when NIS falls below the threshold; at most one event per simulated second).
 For a consistent estimator the false-alarm probability per sample is
 ``(1 - nis_probability)^nis_consecutive`` (1e-9 with the defaults).
 
 Stall events: when the estimator makes no update for ``stall_time`` seconds in a row (default
 0.5 s, at least 3 samples) because too few readings are usable (every sensor dead, NaN or
 saturated: the EKF then only predicts; the LM needs 5 sensors and holds its last estimate),
-``events.add(t, "tracking_stalled", ...)`` is called once per episode.  The runner ends such a
+one "tracking_stalled" event is added per episode.  The runner ends such a
 run with status "estimator_stalled": its estimate no longer follows the robot.
 
 Ports (identical for both)
@@ -54,6 +54,7 @@ Outputs (held between updates; before the first update: the prior / initial gues
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -66,6 +67,7 @@ from ..models.tracking.ekf import DipoleEkf
 from ..models.tracking.lm import DipoleLmTracker, LmResult
 from ..models.tracking.measurement import tangent_basis, valid_rows
 from ..models.tracking.sensors import SensorArray
+from .events import EventWriter, declare_event_state
 
 __all__ = ["DipoleEkfEstimator", "DipoleLmEstimator", "tangent_to_pose_covariance"]
 
@@ -146,7 +148,7 @@ class _EstimatorBase(LeafSystem):
         if not (np.isfinite(stall_time) and stall_time > 0):
             raise ValueError(f"stall_time must be finite and > 0 (s), got {stall_time}")
         self._stall_samples = max(3, int(math.ceil(float(stall_time) * rate)))
-        self._events = events
+        self._events = bool(events)  # NIS / stall events: Context state, declared after the filter state
         self._name = name
         self._readings = self.DeclareVectorInputPort("readings", 3 * n)
         self._valid = self.DeclareVectorInputPort("valid", n)
@@ -154,6 +156,8 @@ class _EstimatorBase(LeafSystem):
 
     def _declare_outputs(self, state_value):
         self._state = self.DeclareAbstractState(AbstractValue.Make(state_value))
+        if self._events:  # abstract state 1 (0 is the filter state)
+            declare_event_state(self)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, self._offset, self._update)
         deps = {self.all_state_ticket()}
         for port, size, attr in (("poses", 6, "poses"), ("covariance", 25, "covariance"),
@@ -200,7 +204,7 @@ class _EstimatorBase(LeafSystem):
         s = self._value(context)
         z, mask = self._measurement(context)
         t = context.get_time()
-        tr = self._tracker
+        tr = copy.copy(self._tracker)  # a per-sample worker: the system's tracker is not changed
         tr.last = s.last
         tr.rng = np.random.default_rng([self._seed, s.k])
         res = tr.step(z, t, mask=mask) if int(valid_rows(z, mask).sum()) >= min_rows else None
@@ -208,11 +212,16 @@ class _EstimatorBase(LeafSystem):
             res = None
         return s, t, res
 
-    def _nis_event(self, t, nis, dof, threshold, exceeded, prev_run) -> int:
-        """Update the exceedance run length and raise one "tracking" event per episode."""
+    def _event_writer(self, context, state):
+        """An :class:`~magdrake.systems.events.EventWriter` for this update (None without events)."""
+        return EventWriter(self, context, state) if self._events else None
+
+    def _nis_event(self, t, nis, dof, threshold, exceeded, prev_run, events) -> int:
+        """Update the exceedance run length and raise one "tracking" event per episode
+        (``events``: this update's :meth:`_event_writer`)."""
         run = prev_run + 1 if exceeded else 0
-        if run == self._nis_consecutive and self._events is not None:
-            self._events.add(
+        if run == self._nis_consecutive and events is not None:
+            events.add(
                 t, "tracking",
                 f"{self._name}: NIS {nis:.4g} above the chi-square threshold {threshold:.4g} "
                 f"(dof {dof}, p = {self._nis_probability}) for {run} consecutive samples: "
@@ -220,11 +229,11 @@ class _EstimatorBase(LeafSystem):
                 "unmodelled field)", once_key=f"nis:{self._name}:{int(t)}")
         return run
 
-    def _stall_event(self, t, used_rows: int, prev_run: int) -> int:
+    def _stall_event(self, t, used_rows: int, prev_run: int, events) -> int:
         """Update the run of samples that used no reading; one "tracking_stalled" event per episode."""
         run = prev_run + 1 if used_rows == 0 else 0
-        if run == self._stall_samples and self._events is not None:
-            self._events.add(
+        if run == self._stall_samples and events is not None:
+            events.add(
                 t, "tracking_stalled",
                 f"{self._name}: no usable sensor reading for {run} consecutive samples "
                 f"({run * self._period:.3g} s): every sensor is dead, NaN or saturated, so the "
@@ -250,13 +259,13 @@ class DipoleEkfEstimator(_EstimatorBase):
     ``sigma_omega`` rad/s process noise (scalar or (3,)); ``noise_std`` T assumed sensor noise
     (default: the array's; must be > 0); ``sample_rate`` Hz (default: the array's);
     ``offset`` s (default: sensor offset + 1e-4 period); ``nis_probability``,
-    ``nis_consecutive``, ``events`` (object with ``add(time, kind, detail, once_key=None)``),
+    ``nis_consecutive``, ``events`` (bool: keep NIS / stall events in the Context),
     ``name`` (used in event texts).
     """
 
     def __init__(self, sensors, moment_magnitude, x0, P0, *, sigma_a, sigma_omega, noise_std=None,
                  sample_rate=None, offset=None, t0=0.0, nis_probability=0.999, nis_consecutive=3,
-                 events=None, name="ekf"):
+                 events=True, name="ekf"):
         super().__init__(sensors, noise_std=noise_std, sample_rate=sample_rate, offset=offset,
                          nis_probability=nis_probability, nis_consecutive=nis_consecutive,
                          events=events, name=name)
@@ -289,12 +298,13 @@ def ekf_update(system, context, state):
     restore the filter from the context, predict to the context time, update, store."""
     s = system._value(context)
     z, mask = system._measurement(context)
-    ekf = system._ekf
+    ekf = copy.copy(system._ekf)  # a per-sample worker: the system's filter is not changed
     ekf.x, ekf.P, ekf.t = s.x.copy(), s.P.copy(), s.t
     t = context.get_time()
     res = ekf.step(z, t, mask=mask)
-    run = system._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
-    stale = system._stall_event(t, int(res.dof), s.out.stale_run)
+    events = system._event_writer(context, state)
+    run = system._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run, events)
+    stale = system._stall_event(t, int(res.dof), s.out.stale_run, events)
     out = system._outputs(ekf.x, ekf.P, res.nis, res.dof, run, stale)
     state.get_mutable_abstract_state(system._state).set_value(_EkfState(ekf.x.copy(), ekf.P.copy(), ekf.t, out))
 
@@ -324,7 +334,7 @@ class DipoleLmEstimator(_EstimatorBase):
     def __init__(self, sensors, moment_magnitude, *, initial_position=None, initial_direction=None,
                  bounds=None, noise_std=None, sample_rate=None, offset=None, n_starts=8,
                  start_method="random", seed=0, restart_on_failure=True, nis_probability=0.999,
-                 nis_consecutive=3, events=None, name="lm", **lm_options):
+                 nis_consecutive=3, events=True, name="lm", **lm_options):
         super().__init__(sensors, noise_std=noise_std, sample_rate=sample_rate, offset=offset,
                          nis_probability=nis_probability, nis_consecutive=nis_consecutive,
                          events=events, name=name)
@@ -353,12 +363,13 @@ class DipoleLmEstimator(_EstimatorBase):
 
     def _update(self, context, state):
         s, t, res = self._lm_solve(context, 5)  # 5-DoF pose: at least 5 usable sensors
+        events = self._event_writer(context, state)
         if res is None:  # hold the last estimate
-            stale = self._stall_event(t, 0, s.out.stale_run)  # no update was made
+            stale = self._stall_event(t, 0, s.out.stale_run, events)  # no update was made
             out = _Out(s.out.poses, s.out.covariance, s.out.pose_cov, np.array([np.nan, 0.0]), 0, stale)
             state.get_mutable_abstract_state(self._state).set_value(_LmState(s.last, s.k + 1, out))
             return
-        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
+        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run, events)
         C = res.covariance
         out = _Out(res.pose, C.reshape(-1), tangent_to_pose_covariance(C, res.orientation).reshape(-1),
                    np.array([res.nis, float(res.dof)]), run, 0)

@@ -8,7 +8,8 @@ trajectory is a ramp from the previous command to the new one over the control p
 arms' PD controllers receive a continuous [q_d, v_d].
 
 Singular and near-singular arm configurations (manipulability below the threshold), joint limits
-and unmet targets are reported to the run's event log.
+and unmet targets are reported as events (Context state, :mod:`magdrake.systems.events`); the
+per-arm "in a singular episode" flags are part of the allocation state.
 
 Ports
 -----
@@ -31,6 +32,8 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
 from ..models.allocation import PermanentMagnetAllocator
+from ..models.dipole import dipole_field
+from .events import EventWriter, declare_event_state
 
 
 class ArmMagnetKinematics:
@@ -70,6 +73,7 @@ class _AllocState:
     q_cmd: np.ndarray
     t0: float
     diagnostics: np.ndarray
+    singular: tuple = ()   # per arm: in a singular episode (one event per episode)
 
     def __post_init__(self):
         self.dq = self.q_cmd - self.q_prev
@@ -77,23 +81,24 @@ class _AllocState:
 
 class PermanentMagnetAllocation(LeafSystem):
     def __init__(self, kinematics: ArmMagnetKinematics, allocator: PermanentMagnetAllocator, robot_moments,
-                 q0, *, period: float, offset: float, events=None, field_magnitude: float | None = None):
+                 q0, *, period: float, offset: float, events: bool = True, field_magnitude: float | None = None):
         super().__init__()
         self.kin = kinematics
         self.allocator = allocator
         self._moments = np.asarray(robot_moments, float)  # |m| per capsule
         self._period = float(period)
-        self._events = events
+        self._events = bool(events)
         self._bmag = field_magnitude
-        self._singular = {}  # arm name -> in a singular episode (for event logging only)
         K = len(kinematics.arms)
         R = len(self._moments)
         self._K, self._R = K, R
         self._targets = self.DeclareVectorInputPort("targets", 6 * R)
         self._poses = self.DeclareVectorInputPort("poses", 6 * R)
         q0 = np.asarray(q0, float)
-        init = _AllocState(q0.copy(), q0.copy(), 0.0, np.zeros(K + 3 * R))
+        init = _AllocState(q0.copy(), q0.copy(), 0.0, np.zeros(K + 3 * R), (False,) * K)
         self._state = self.DeclareAbstractState(AbstractValue.Make(init))
+        if self._events:
+            declare_event_state(self)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, offset, self._update)
         for k, a in enumerate(kinematics.arms):
             self.DeclareVectorOutputPort(f"{a.name}_desired_state", 12,
@@ -126,26 +131,27 @@ class PermanentMagnetAllocation(LeafSystem):
         res = self.allocator.step(q, p_a, m_a, J, poses[:, :3], poses[:, 3:] * self._moments[:, None],
                                   targets, self._period)
         t = context.get_time()
-        if self._events is not None:
+        singular_now = tuple(bool(v) for v in res.arm_singular)
+        if self._events:
+            events = EventWriter(self, context, state)
             for k, arm_h in enumerate(self.kin.arms):
                 arm = arm_h.name
-                singular = bool(res.arm_singular[k])
-                if singular and not self._singular.get(arm, False):  # one event per episode
-                    self._events.add(t, "singularity",
+                singular, before = singular_now[k], s.singular[k]
+                if singular and not before:  # one event per episode
+                    events.add(t, "singularity",
                                      f"arm '{arm}' near a singular configuration: manipulability "
                                      f"{res.manipulability[k]:.3g} < {self.allocator.manipulability_threshold:.3g}")
-                elif not singular and self._singular.get(arm, False):
-                    self._events.add(t, "singularity_cleared",
-                                     f"arm '{arm}' left the singular region: manipulability {res.manipulability[k]:.3g}")
-                self._singular[arm] = singular
+                elif not singular and before:
+                    events.add(t, "singularity_cleared",
+                               f"arm '{arm}' left the singular region: manipulability {res.manipulability[k]:.3g}")
             for j in res.joint_limits_hit:
-                self._events.add(t, "joint_limit", f"allocation clipped joint {j} at its limit",
+                events.add(t, "joint_limit", f"allocation clipped joint {j} at its limit",
                                  once_key=f"jl:{j}:{int(t)}")
         diag = np.concatenate([res.manipulability,
                                np.degrees(res.heading_error) if res.heading_error is not None else np.zeros(self._R),
                                res.force_error if res.force_error is not None else np.zeros(self._R),
                                [np.linalg.norm(b) for b in self._fields(p_a, m_a, poses[:, :3])]])
-        new = _AllocState(self._desired_all(context, s), np.array(res.q_new, float), t, diag)
+        new = _AllocState(self._desired_all(context, s), np.array(res.q_new, float), t, diag, singular_now)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
     def _desired_all(self, context, s):
@@ -154,7 +160,6 @@ class PermanentMagnetAllocation(LeafSystem):
 
     @staticmethod
     def _fields(p_a, m_a, points):
-        from ..models.dipole import dipole_field
         B = np.zeros((len(points), 3))
         for p, m in zip(p_a, m_a):
             B += dipole_field(m, p, points)

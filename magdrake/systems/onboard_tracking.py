@@ -39,6 +39,7 @@ from ..models.tracking.lm import LmResult, SensorPoseLmTracker
 from ..models.tracking.measurement import SensorOnRobotModel, quaternion_to_rotation, rotation_to_quaternion
 from ..models.tracking.sensors import SensorArray
 from .estimators import _EkfState, _EstimatorBase, _Immutable, ekf_update
+from .events import declare_event_state
 from .sensor_array import _entropy
 
 __all__ = ["OnboardMagneticSensor", "SensorPoseEkfEstimator", "SensorPoseLmEstimator", "Mounting"]
@@ -108,8 +109,8 @@ class OnboardMagneticSensor(LeafSystem):
         self.sensors = SensorArray(positions=np.zeros((m, 3)), noise_std=noise_std, bias=bias,
                                    sample_rate=sample_rate, saturation=saturation, dead_sensors=tuple(dead_channels),
                                    seed=seed)
-        self._arr = copy.copy(self.sensors)
-        self._entropy = _entropy(seed)
+        # the noise seed is a parameter of the Context (see set_noise_seed)
+        self._seed_param = self.DeclareAbstractParameter(AbstractValue.Make(int(_entropy(seed))))
         self._body = int(body_index)
         self.offset = float(offset)
         self.n_sensors = m
@@ -133,6 +134,16 @@ class OnboardMagneticSensor(LeafSystem):
     def period(self) -> float:
         return self.sensors.dt
 
+    def noise_seed(self, context) -> int:
+        """The sensor-noise seed of the run in ``context`` (a parameter; default ``seed``)."""
+        return int(context.get_abstract_parameter(self._seed_param).get_value())
+
+    def set_noise_seed(self, context, seed: int) -> None:
+        """Set the sensor-noise seed of the run in ``context`` (this system's mutable context)."""
+        if int(seed) < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed}")
+        context.get_mutable_abstract_parameter(self._seed_param).set_value(int(seed))
+
     def field_at(self, X_WB: RigidTransform) -> np.ndarray:
         """Noise-free readings (m, 3) T in the sensor frame for body pose ``X_WB``."""
         p, R = self.mounting.sensor_pose(X_WB)
@@ -145,8 +156,8 @@ class OnboardMagneticSensor(LeafSystem):
             b = self.field_at(X)
         except ValueError:  # the sensor at a beacon centre: no reading
             b = np.full((self.n_sensors, 3), np.nan)
-        arr = self._arr
-        arr.rng = np.random.default_rng([self._entropy, prev.k])
+        arr = copy.copy(self.sensors)  # a per-sample generator on a shallow copy: the system is not changed
+        arr.rng = np.random.default_rng([self.noise_seed(context), prev.k])
         z, valid = arr.read(b)
         pose = np.concatenate([X.translation(), X.rotation().matrix() @ self.mounting.heading_B])
         state.get_mutable_abstract_state(self._state).set_value(
@@ -170,6 +181,8 @@ def _robot_out(mounting: Mounting, p_S, q_S, C6, nis, dof, run) -> _Out:
 class _SensorPoseBase(_EstimatorBase):
     def _declare_sensor_outputs(self, state_value):
         self._state = self.DeclareAbstractState(AbstractValue.Make(state_value))
+        if self._events:  # abstract state 1 (0 is the filter state)
+            declare_event_state(self)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, self._offset, self._update)
         deps = {self.all_state_ticket()}
         for port, size, attr in (("poses", 6, "poses"), ("covariance", 36, "covariance"), ("nis", 2, "nis"),
@@ -189,7 +202,7 @@ class SensorPoseEkfEstimator(_SensorPoseBase):
     """
 
     def __init__(self, sensor: OnboardMagneticSensor, x0, P0, *, sigma_a, sigma_omega, noise_std=None,
-                 sample_rate=None, offset=None, t0=0.0, nis_probability=0.999, nis_consecutive=3, events=None,
+                 sample_rate=None, offset=None, t0=0.0, nis_probability=0.999, nis_consecutive=3, events=True,
                  name="ekf"):
         super().__init__(sensor, noise_std=noise_std, sample_rate=sample_rate, offset=offset,
                          nis_probability=nis_probability, nis_consecutive=nis_consecutive, events=events, name=name)
@@ -233,7 +246,7 @@ class SensorPoseLmEstimator(_SensorPoseBase):
 
     def __init__(self, sensor: OnboardMagneticSensor, *, initial_position=None, initial_quaternion=None,
                  bounds=None, noise_std=None, sample_rate=None, offset=None, n_starts=8, seed=0,
-                 nis_probability=0.999, nis_consecutive=3, events=None, name="lm", **lm_options):
+                 nis_probability=0.999, nis_consecutive=3, events=True, name="lm", **lm_options):
         super().__init__(sensor, noise_std=noise_std, sample_rate=sample_rate, offset=offset,
                          nis_probability=nis_probability, nis_consecutive=nis_consecutive, events=events, name=name)
         if initial_position is None and bounds is None:
@@ -256,6 +269,7 @@ class SensorPoseLmEstimator(_SensorPoseBase):
             out = _Out(s.out.poses, s.out.covariance, np.array([np.nan, 0.0]), s.out.quaternion, 0)
             state.get_mutable_abstract_state(self._state).set_value(_LmState(s.last, s.k + 1, out))
             return
-        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run)
+        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run,
+                              self._event_writer(context, state))
         out = _robot_out(self._mounting, res.position, res.orientation, res.covariance, res.nis, res.dof, run)
         state.get_mutable_abstract_state(self._state).set_value(_LmState(res, s.k + 1, out))

@@ -27,6 +27,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from ..models.allocation import ElectromagnetAllocator
+from .events import EventWriter, declare_event_state
 
 
 @dataclass
@@ -40,7 +41,7 @@ class _State:
 class RollingFieldController(LeafSystem):
     def __init__(self, source, *, field_magnitude: float, capsule_radius: float, period: float,
                  surface_normal=(0.0, 0.0, 1.0), kp: float = 2.0, max_turn_rate: float = np.radians(180.0),
-                 initial_axis=None, lookahead: float = 0.01, tolerance: float = 0.002, events=None,
+                 initial_axis=None, lookahead: float = 0.01, tolerance: float = 0.002, events: bool = True,
                  name: str = "coils"):
         super().__init__()
         self._src = source
@@ -59,7 +60,7 @@ class RollingFieldController(LeafSystem):
         self._corner = np.radians(15.0)
         self._corner_rate = 0.5 * np.pi  # rad/s: field brought horizontal within ~1 s at a corner
         self._tolerance = float(tolerance)
-        self._events = events
+        self._events = bool(events)
         self._name = name
         a0 = np.array([0.0, 1.0, 0.0]) if initial_axis is None else np.asarray(initial_axis, float)
         a0 = a0 - (a0 @ self._n) * self._n
@@ -67,6 +68,8 @@ class RollingFieldController(LeafSystem):
         self._poses = self.DeclareVectorInputPort("poses", 6)
         init = _State(0.0, a0 / np.linalg.norm(a0), np.zeros(source.n_inputs))
         self._state = self.DeclareAbstractState(AbstractValue.Make(init))
+        if self._events:
+            declare_event_state(self)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
         self.DeclareVectorOutputPort("currents", source.n_inputs, lambda c, o: o.SetFromVector(
             c.get_abstract_state(self._state).get_value().currents), prerequisites_of_calc={self.all_state_ticket()})
@@ -135,8 +138,8 @@ class RollingFieldController(LeafSystem):
         b = self._b0 * (np.cos(s.phi) * n + np.sin(s.phi) * np.cross(a, n))
         B_bar = self._actuation(p)
         res = self._alloc.solve(B_bar, np.array([1.0, 0.0, 0.0]), b)
-        if self._events is not None and res.saturated_indices is not None and len(res.saturated_indices):
-            self._events.add(context.get_time(), "saturation", f"{self._name}: rotating field needs currents "
+        if self._events and res.saturated_indices is not None and len(res.saturated_indices):
+            EventWriter(self, context, state).add(context.get_time(), "saturation", f"{self._name}: rotating field needs currents "
                              f"beyond the limits ({res.peak_current_ratio:.3g}x)", once_key=f"sat:{self._name}:{int(context.get_time())}")
         s.currents = res.currents
         state.get_mutable_abstract_state(self._state).set_value(s)

@@ -131,7 +131,9 @@ class MagneticSensorArray(LeafSystem):
         if tracked_magnet is not None and not 0 <= int(tracked_magnet) < len(self._magnets):
             raise ValueError(f"tracked_magnet must index magnets (0..{len(self._magnets) - 1}), got {tracked_magnet}")
         self._tracked = None if tracked_magnet is None else int(tracked_magnet)
-        self._entropy = _entropy(sensors.seed)
+        # The noise seed is a parameter of the Context (a Monte Carlo sets it per run, see
+        # set_noise_seed); each sample's generator is seeded by (seed, sample index).
+        self._seed_param = self.DeclareAbstractParameter(AbstractValue.Make(int(_entropy(sensors.seed))))
         self._offset = offset
         self._period = sensors.dt
         n = sensors.n_sensors
@@ -171,6 +173,17 @@ class MagneticSensorArray(LeafSystem):
     def offset(self) -> float:
         """Time of the first sample (s)."""
         return self._offset
+
+    def noise_seed(self, context) -> int:
+        """The sensor-noise seed of the run in ``context`` (a parameter; default the array's seed)."""
+        return int(context.get_abstract_parameter(self._seed_param).get_value())
+
+    def set_noise_seed(self, context, seed: int) -> None:
+        """Set the sensor-noise seed of the run in ``context`` (this system's mutable context)."""
+        seed = int(seed)
+        if seed < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed}")
+        context.get_mutable_abstract_parameter(self._seed_param).set_value(seed)
 
     def get_command_input_port(self, source_name: str):
         """The ``<source>_command`` input port of a current-driven source."""
@@ -213,8 +226,8 @@ class MagneticSensorArray(LeafSystem):
         poses = self._body_poses.Eval(context)
         commands = {name: np.asarray(port.Eval(context), float) for name, port in self._command_ports.items()}
         b_mag, b_act = self.fields(poses, commands)
-        arr = self._sensors
-        arr.rng = np.random.default_rng([self._entropy, prev.k])
+        arr = copy.copy(self._sensors)  # a per-sample generator on a shallow copy: the system is not changed
+        arr.rng = np.random.default_rng([self.noise_seed(context), prev.k])
         z, valid = arr.read(b_mag + b_act)
         act_s = arr.to_sensor_frame(b_act)
         true_s = arr.to_sensor_frame(b_mag + b_act)

@@ -96,6 +96,29 @@ class PID:
         self.terms = (np.zeros(self.dim), np.zeros(self.dim), np.zeros(self.dim))
         self.output = np.zeros(self.dim)
 
+    @property
+    def state_size(self) -> int:
+        """Length of :meth:`get_state`: integral (dim), previous sample (dim), has-previous flag
+        (1), filtered derivative (dim)."""
+        return 3 * self.dim + 1
+
+    def get_state(self) -> np.ndarray:
+        """The state that future updates depend on, as one vector (:attr:`state_size`): a copy,
+        e.g. for a discrete state vector of a Drake system."""
+        prev = np.zeros(self.dim) if self._prev is None else self._prev
+        return np.concatenate([self.integral, prev, [0.0 if self._prev is None else 1.0], self._d_filtered])
+
+    def set_state(self, x) -> None:
+        """Restore the state from a :meth:`get_state` vector (the last step's diagnostics --
+        ``terms``, ``output``, ``saturated`` -- are not part of it)."""
+        x = np.asarray(x, dtype=float)
+        n = self.dim
+        if x.shape != (self.state_size,):
+            raise ValueError(f"state must have shape ({self.state_size},), got {x.shape}")
+        self.integral = x[:n].copy()
+        self._prev = x[n:2 * n].copy() if x[2 * n] != 0.0 else None
+        self._d_filtered = x[2 * n + 1:].copy()
+
     def _vec(self, x, name):
         v = np.asarray(x, dtype=float)
         if v.shape != (self.dim,):

@@ -14,52 +14,18 @@ Ports
 -----
 Inputs: ``desired_<name>`` (9: p*, v*, heading*) per capsule; ``poses`` (6R: p, m_hat).
 Output: ``targets`` (6R).
-The PID states live in the context (abstract state), updated by a periodic event.
+The PID states live in the context: discrete state vectors (the targets, then per capsule the
+position and orientation PID states of ``models.pid.PID.get_state``), changed by a periodic
+unrestricted update.
 """
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from ..models.pid import PID, orientation_error
-
-
-def _copy_value(v, memo):
-    """Deep copy of the plain values held by PID objects (arrays, tuples/lists of them,
-    immutable scalars), without ``copy.deepcopy``'s generic machinery."""
-    if isinstance(v, np.ndarray):
-        return v.copy()
-    if v is None or isinstance(v, (bool, int, float, str)):
-        return v
-    if isinstance(v, tuple):
-        return tuple(_copy_value(x, memo) for x in v)
-    if isinstance(v, list):
-        return [_copy_value(x, memo) for x in v]
-    return copy.deepcopy(v, memo)
-
-
-def _copy_object(obj, memo):
-    new = copy.copy(obj)
-    new.__dict__ = {k: _copy_value(v, memo) for k, v in obj.__dict__.items()}
-    return new
-
-
-@dataclass
-class _State:
-    pids: list
-    opids: list
-    targets: np.ndarray
-    initialised: bool = False
-
-    def __deepcopy__(self, memo):
-        # Drake clones abstract states with deepcopy (every unrestricted update); the PIDs hold
-        # only arrays and scalars, so a flat copy of their attributes is a full deep copy.
-        return _State([_copy_object(p, memo) for p in self.pids], [_copy_object(p, memo) for p in self.opids],
-                      self.targets.copy(), self.initialised)
 
 
 class CapsulePositionController(LeafSystem):
@@ -83,29 +49,40 @@ class CapsulePositionController(LeafSystem):
                 for _ in self.names]
         okp, oki, okd = orientation_gains
         opids = [PID(okp, oki, okd, dim=3, derivative_tau=2.0 * self._period) for _ in self.names]
-        init = np.zeros(6 * R)
-        self._state = self.DeclareAbstractState(AbstractValue.Make(_State(pids, opids, init)))
+        self._pids, self._opids = pids, opids  # gains and limits only: the states are in the Context
+        self._targets = self.DeclareDiscreteState(np.zeros(6 * R))
+        self._pid_states = [self.DeclareDiscreteState(p.get_state()) for p in pids]
+        self._opid_states = [self.DeclareDiscreteState(p.get_state()) for p in opids]
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
-        self.DeclareVectorOutputPort("targets", 6 * R, self._calc, prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareVectorOutputPort("targets", 6 * R, self._calc, prerequisites_of_calc={self.xd_ticket()})
+
+    @staticmethod
+    def _restored(template, x):
+        """A PID with the gains of ``template`` and the state ``x`` (the template is not changed)."""
+        pid = copy.copy(template)
+        pid.set_state(x)
+        return pid
 
     def _update(self, context, state):
-        s = copy.deepcopy(context.get_abstract_state(self._state).get_value())
         poses = self._poses.Eval(context)
         out = np.empty(6 * len(self.names))
+        xd = state.get_mutable_discrete_state()
         for k in range(len(self.names)):
             d = self._desired[k].Eval(context)
             p, m_hat = poses[6 * k:6 * k + 3], poses[6 * k + 3:6 * k + 6]
             e = d[:3] - p
-            f = s.pids[k].update(e, self._period) + self._ff[k]
+            pid = self._restored(self._pids[k], context.get_discrete_state(self._pid_states[k]).get_value())
+            f = pid.update(e, self._period) + self._ff[k]
+            xd.get_mutable_vector(self._pid_states[k]).SetFromVector(pid.get_state())
             if self._orientation == "open_loop":
                 first = d[6:9]
             else:
-                first = s.opids[k].update(orientation_error(m_hat, d[6:9]), self._period)
+                opid = self._restored(self._opids[k], context.get_discrete_state(self._opid_states[k]).get_value())
+                first = opid.update(orientation_error(m_hat, d[6:9]), self._period)
+                xd.get_mutable_vector(self._opid_states[k]).SetFromVector(opid.get_state())
             out[6 * k:6 * k + 3] = first
             out[6 * k + 3:6 * k + 6] = f
-        s.targets = out
-        s.initialised = True
-        state.get_mutable_abstract_state(self._state).set_value(s)
+        xd.get_mutable_vector(self._targets).SetFromVector(out)
 
     def _calc(self, context, output):
-        output.SetFromVector(context.get_abstract_state(self._state).get_value().targets)
+        output.SetFromVector(context.get_discrete_state(self._targets).get_value())

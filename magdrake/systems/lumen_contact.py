@@ -60,6 +60,8 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem
 
+from .magnetic_wrench import applied_force
+
 __all__ = [
     "LumenGeometry",
     "tube_frames",
@@ -716,12 +718,7 @@ class LumenContactForce(LeafSystem):
         self._m = np.repeat(np.array(m)[:, None], S, axis=1).ravel()
         self._tip = np.array(tip)
         self._S = S
-        self._forces = []
-        for i in self._idx:
-            f = ExternallyAppliedSpatialForce()
-            f.body_index = BodyIndex(int(i))
-            f.p_BoBq_B = np.zeros(3)
-            self._forces.append(f)
+        self._body_indices = [BodyIndex(int(i)) for i in self._idx]  # force objects are made per evaluation
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._vels = self.DeclareAbstractInputPort("body_spatial_velocities", AbstractValue.Make([SpatialVelocity()]))
         self.DeclareAbstractOutputPort("spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -784,9 +781,7 @@ class LumenContactForce(LeafSystem):
         F, T, _ = self._eval(context)
         out = []
         for i in np.nonzero(np.any(F != 0.0, axis=1))[0]:
-            f = self._forces[i]
-            f.F_Bq_W = SpatialForce(T[i], F[i])
-            out.append(f)
+            out.append(applied_force(self._body_indices[i], np.zeros(3), T[i], F[i]))
         output.set_value(out)
 
     def _calc_summary(self, context, output):

@@ -116,6 +116,17 @@ class _Scalar:
                            for s in range(S)])
 
 
+def applied_force(body_index, p_BoBq_B, torque, force) -> ExternallyAppliedSpatialForce:
+    """A new ``ExternallyAppliedSpatialForce`` on ``body_index`` at ``p_BoBq_B`` (3, m, body
+    frame) with torque (3, N*m) and force (3, N) in world.  Made per evaluation: an output calc
+    never changes the system."""
+    F = ExternallyAppliedSpatialForce()
+    F.body_index = body_index
+    F.p_BoBq_B = p_BoBq_B
+    F.F_Bq_W = SpatialForce(torque, force)
+    return F
+
+
 class MagneticWrench(LeafSystem):
     """See the module docstring.  Per step the work is one pass over the magnets and sources:
     body poses are read once, then either the float path (at most ``SCALAR_MAGNETS`` magnets:
@@ -142,20 +153,12 @@ class MagneticWrench(LeafSystem):
         self._command_ports = declare_command_ports(self, self._sources)
         self._commanded = [(sb.source.name, self._command_ports[sb.source.name]) for sb in self._sources
                            if sb.source.n_inputs > 0]
-        self._forces = []
-        for mag in self._magnets:
-            F = ExternallyAppliedSpatialForce()
-            F.body_index = mag.body_index
-            F.p_BoBq_B = np.asarray(mag.p_BM, float)
-            self._forces.append(F)
-        self._reactions = []  # (source index, force object) for body-carried sources
+        # Application points (body index, p_BoBq_B); the force objects are made per evaluation.
+        self._force_points = [(mag.body_index, np.asarray(mag.p_BM, float)) for mag in self._magnets]
+        self._reactions = []  # (source index, application point) for body-carried sources
         for i, sb in enumerate(self._sources):
             if sb.body_index is not None and M:
-                F = ExternallyAppliedSpatialForce()
-                F.body_index = sb.body_index
-                F.p_BoBq_B = sb.X_BS.translation()
-                self._reactions.append((i, F))
-        self._all_forces = self._forces + [F for _, F in self._reactions]
+                self._reactions.append((i, (sb.body_index, sb.X_BS.translation())))
         self._scalar = self._scalar_plan() if 0 < M <= SCALAR_MAGNETS and self._sources \
             and M * len(self._dipoles) <= SCALAR_PAIRS else None
         self._result = self.DeclareCacheEntry(
@@ -375,15 +378,13 @@ class MagneticWrench(LeafSystem):
     def _calc_spatial_forces(self, context, output):
         r = self._result.Eval(context)
         if isinstance(r, _Scalar):
-            for F, t, f in zip(self._forces, r.tau, r.f):
-                F.F_Bq_W = SpatialForce(np.array(t), np.array(f))
-            for (_, F), w in zip(self._reactions, r.reactions):
-                F.F_Bq_W = SpatialForce(np.array(w[:3]), np.array(w[3:]))
-            output.set_value(self._all_forces)
+            out = [applied_force(b, pt, np.array(t), np.array(f)) for (b, pt), t, f in zip(self._force_points, r.tau, r.f)]
+            out += [applied_force(b, pt, np.array(w[:3]), np.array(w[3:]))
+                    for (_, (b, pt)), w in zip(self._reactions, r.reactions)]
+            output.set_value(out)
             return
         tau, f = r["tau"], r["f"]
-        for k, F in enumerate(self._forces):
-            F.F_Bq_W = SpatialForce(tau[k], f[k])
+        out = [applied_force(b, pt, tau[k], f[k]) for k, (b, pt) in enumerate(self._force_points)]
         # Reactions on moving sources (conservation of linear and angular momentum).  The field
         # of each source alone determines its share: f_s = sum_k G_s(p_k)^T m_k and
         # t_s = sum_k [m_k x B_s(p_k) + (p_k - p_s) x f_sk], applied as -f_s, -t_s.
@@ -397,6 +398,5 @@ class MagneticWrench(LeafSystem):
             t_k = _cross(m[None], b) + _cross(p[None] - ps[:, None], f_k)
             f_total = -f_k.sum(axis=1)
             t_total = -t_k.sum(axis=1)
-            for (_, F), t_s, f_s in zip(self._reactions, t_total, f_total):
-                F.F_Bq_W = SpatialForce(t_s, f_s)
-        output.set_value(self._all_forces)
+            out += [applied_force(b, pt, t_s, f_s) for (_, (b, pt)), t_s, f_s in zip(self._reactions, t_total, f_total)]
+        output.set_value(out)

@@ -493,8 +493,8 @@ def test_sheath_clamps_the_rod_at_the_introducer_exit(tmp_path):
                          for j, _, _ in sheath.pairs])
 
     d0 = depths()
-    np.testing.assert_array_equal(sheath.locked, d0 < 0)
-    assert sheath.locked.sum() >= 95   # 100 joints, tip at the exit: all but the distal ones locked
+    np.testing.assert_array_equal(sheath.locked(pc), d0 < 0)
+    assert sheath.locked(pc).sum() >= 95   # 100 joints, tip at the exit: all but the distal ones locked
     simulator.Initialize()
     t = 0.0
     while t < 0.6 - 1e-9:
@@ -502,8 +502,8 @@ def test_sheath_clamps_the_rod_at_the_introducer_exit(tmp_path):
         simulator.AdvanceTo(t)
         env.between_chunks(pc)
     d1 = depths()
-    assert not np.any(sheath.locked & (d1 >= 0))            # nothing past the exit stays locked
-    assert sheath.locked.sum() < np.count_nonzero(d0 < 0)    # the insertion unlocked some
+    assert not np.any(sheath.locked(pc) & (d1 >= 0))        # nothing past the exit stays locked
+    assert sheath.locked(pc).sum() < np.count_nonzero(d0 < 0)    # the insertion unlocked some
     assert env.max_chunk <= 0.25 * 0.01 / 0.035 + 1e-12      # a quarter segment of insertion per chunk
 
 

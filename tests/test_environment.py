@@ -224,8 +224,9 @@ def test_sheath_locks_exactly_the_joints_behind_the_entry(tmp_path):
     depth = [(j.frame_on_parent().CalcPoseInWorld(pc).translation() - e.position) @ d for j in h.bend_y_joints]
     expected = sum(1 for x in depth if x < -sh.margin)
     assert expected > 5
-    assert int(sh.locked.sum()) == expected
-    assert all(h.bend_y_joints[k].is_locked(pc) for k in np.nonzero(sh.locked)[0])
+    locked = sh.locked(pc)  # read from the joints
+    assert int(locked.sum()) == expected
+    assert all(h.bend_y_joints[k].is_locked(pc) for k in np.nonzero(locked)[0])
     sim.logger.close()
 
 

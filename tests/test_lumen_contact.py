@@ -332,7 +332,7 @@ def push_through_bent_tube(method, *, dt, distance=0.02, mass_scale=1.0, materia
         phi = contact.geometry.signed_distance(cp)
         worst = max(worst, phi[np.isfinite(phi)].max())
         fmax = max(fmax, np.linalg.norm(robot_body_contact_forces(plant, sim.get_context(), contact, h), axis=1).sum())
-    return centerline_points(plant, ctx, h), worst, fmax, sheath
+    return centerline_points(plant, ctx, h), worst, fmax, sheath.locked(ctx)
 
 
 @pytest.mark.parametrize("method,dt,scale", [("wall_boxes", 2e-3, 1.0), ("lumen_force", 1e-3, 100.0)])
@@ -343,7 +343,7 @@ def test_push_through_bent_tube_stays_inside(method, dt, scale):
     the bend centre (10, 20) mm) at x = 10 + sqrt(22.5^2 - 20^2) = 20.3 mm; 30 mm pushed takes the
     tip well past that, so staying inside requires the wall to bend the rod.
     """
-    cp, worst, fmax, sheath = push_through_bent_tube(method, dt=dt, mass_scale=scale, distance=0.03)
+    cp, worst, fmax, locked = push_through_bent_tube(method, dt=dt, mass_scale=scale, distance=0.03)
     assert worst < 0.0                      # the centreline never leaves the lumen
     tip = cp[-1]
     centre = np.array([0.010, 0.020, 0.0])
@@ -354,7 +354,7 @@ def test_push_through_bent_tube_stays_inside(method, dt, scale):
     heading = (cp[-1] - cp[-2]) / np.linalg.norm(cp[-1] - cp[-2])
     assert math.degrees(math.atan2(heading[1], heading[0])) > 10.0          # a straight rod: 0
     assert fmax > 1e-3                      # the wall did push
-    assert not sheath.locked[-6:].any()
+    assert not locked[-6:].any()           # read from the joints
 
 
 def test_add_anatomy_contact_arguments():

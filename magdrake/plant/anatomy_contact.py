@@ -473,7 +473,11 @@ class SheathLock:
         if not (math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"margin must be finite and >= 0, got {margin!r}")
         self.pairs = list(zip(robot.bend_y_joints, robot.bend_z_joints, robot.twist_joints or [None] * len(robot.bend_y_joints)))
-        self.locked = np.zeros(len(self.pairs), dtype=bool)
+
+    def locked(self, plant_context) -> np.ndarray:
+        """Per joint point, whether its joints are locked, read from the joints in ``plant_context``
+        (the lock flags are plant Context state; the helper keeps no copy)."""
+        return np.array([j.is_locked(plant_context) for j, _, _ in self.pairs], dtype=bool)
 
     def _depth(self, plant_context) -> np.ndarray:
         """Signed distance of every joint point past the entry plane, m."""
@@ -487,14 +491,13 @@ class SheathLock:
             for j in self.pairs[k]:
                 if j is not None:
                     j.Lock(plant_context)
-        self.locked = behind
         return int(behind.sum())
 
     def update(self, plant_context) -> int:
         """Unlock the locked joints that came within ``margin`` of the entry plane; returns how many."""
-        if not self.locked.any():
+        ks = np.nonzero(self.locked(plant_context))[0]
+        if not ks.size:
             return 0
-        ks = np.nonzero(self.locked)[0]
         depth = np.array([(self.pairs[k][0].frame_on_parent().CalcPoseInWorld(plant_context).translation() - self.point)
                           @ self.direction for k in ks])
         free = ks[depth >= -self.margin]
@@ -502,5 +505,4 @@ class SheathLock:
             for j in self.pairs[k]:
                 if j is not None:
                     j.Unlock(plant_context)
-            self.locked[k] = False
         return len(free)

@@ -10,7 +10,7 @@ The builder (``magdrake.builder.build_simulation``) calls four hooks:
   only beyond the guide's exit, so the insertion coordinate q is the free length beyond the exit
   (the delivery model of the paper's simulator: the rod is deployed through a fixed point).
 * :func:`connect_rods` (after ``Finalize``): the input device or path follower
-  (``systems.rod_control``), the insertion drive on the rod's desired-state port, the steering
+  (``systems.rod``), the insertion drive on the rod's desired-state port, the steering
   controller + allocation (coil currents or the arm-held magnet's joints), the logged signals;
   rods that are not controlled are held straight at their initial insertion.
 * :func:`set_rod_initial_conditions`: the arm joints of the initial allocation.
@@ -309,7 +309,7 @@ def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wren
     """Wire drives, controller and logging of the rods (after Finalize); ValueError on bad settings.
     ``out_dir`` None: the command recorder writes nothing (os.devnull)."""
     from .plant.continuum_robot import connect_constant_desired_state
-    from .systems import rod_control as rcs
+    from .systems import rod as rcs
 
     rc = scenario.rod_control
     s = scenario.simulation
@@ -363,7 +363,7 @@ def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wren
 def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrench, current_sources, arms, events,
                         out_dir, meshcat, period, dt):
     from .models.trajectory import PathTrajectory
-    from .systems import rod_control as rcs
+    from .systems import rod as rcs
 
     rc = scenario.rod_control
     n = wiring.controlled
@@ -403,22 +403,19 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
             raise ValueError(f"rod_control.replay_file: {kind} directions but steering is '{rc.steering}'")
     else:
         mode, kind = "velocity", rc.steering
-    recorder = rcs.CommandRecorder(os.devnull if out_dir is None else out_dir / "commands.csv", mode, kind)
-    wiring.recorder = recorder
     q_max = rc.max_insertion if rc.max_insertion > 0 else math.inf
     u0 = np.concatenate([[0.0], d0])  # every device's command before its first tick
     if rc.kind == "autonomous":
-        source = rcs.PathFollowingSource(path, q_ref, rc.insertion_speed, period, initial_direction=d0,
-                                         recorder=recorder)
+        source = rcs.PathFollowingSource(path, q_ref, rc.insertion_speed, period, initial_direction=d0)
     elif rc.input == "replay":
-        source = rcs.ReplayCommandSource(table, period, initial_command=u0, recorder=recorder)
+        source = rcs.ReplayCommandSource(table, period, initial_command=u0)
     elif rc.input == "keyboard":
         if meshcat is None:
             raise ValueError("rod_control.input: 'keyboard' needs a Meshcat (run with --meshcat or set "
                              "outputs.meshcat: true)")
         source = rcs.KeyboardCommandSource(meshcat, period, axis, basis, speed=rc.insertion_speed,
                                            max_speed=rc.max_insertion_speed, angle_step_deg=rc.key_angle_step_deg,
-                                           direction_kind=kind, initial_command=u0, recorder=recorder)
+                                           direction_kind=kind, initial_command=u0)
     else:  # operator
         if not wiring.targets:
             raise ValueError("rod_control.input: 'operator' aims at anatomy targets; set rod_control.anatomy")
@@ -427,10 +424,15 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
             period, [(k, v[0]) for k, v in wiring.targets.items()], axis, speed=rc.insertion_speed,
             retract_speed=rc.operator_retract_speed, home=home, radius=rc.target_radius,
             max_insertion=min(q_max, L), timeout=rc.operator_target_timeout, dwell=rc.operator_dwell,
-            events=events, initial_command=u0, recorder=recorder)
+            initial_command=u0)
     source = builder.AddSystem(source)
     source.set_name(f"{n}_command")
     wiring.source = source
+    recorder = builder.AddSystem(rcs.CommandRecorder.for_device(
+        source, os.devnull if out_dir is None else out_dir / "commands.csv"))
+    recorder.set_name(f"{n}_command_recorder")
+    builder.Connect(source.get_output_port(), recorder.get_input_port())
+    wiring.recorder = recorder
     if source.HasInputPort("tip_state"):
         builder.Connect(tip.get_output_port(), source.GetInputPort("tip_state"))
 
@@ -593,7 +595,7 @@ def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
 def _arm_backend(scenario, rc, plant, arm, aname, p0, m0, d0, steering, force, blocks, refs, events, wiring):
     from .models.allocation import PermanentMagnetAllocator
     from .models.ur5_kinematics import UR5_POSITION_LOWER, UR5_POSITION_UPPER
-    from .systems import rod_control as rcs
+    from .systems import rod as rcs
     from .systems.magnet_allocation import ArmMagnetKinematics
 
     acfg = next(a for a in scenario.actuators if a.name == aname)
@@ -713,7 +715,7 @@ def rod_metrics(sim, data: np.ndarray, columns: list[str]) -> dict:
         if n == wiring.controlled:
             hd = get([f"{n}.desired_heading_{c}" for c in "xyz"])
             h = get([f"{n}.tip_heading_{c}" for c in "xyz"])
-            from .systems.rod_control import angle_deg
+            from .systems.rod import angle_deg
 
             err = angle_deg(h, hd)
             e["heading_error_rms_deg"] = float(np.sqrt(np.mean(err**2)))

@@ -17,8 +17,8 @@ import pytest
 from magdrake.actuators import make_current_source
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import load_scenario, parse_scenario_text
-from magdrake.systems import rod_control as rcs
-from magdrake.systems.rod_control import TipStateOverride
+from magdrake.systems import rod as rcs
+from magdrake.systems.rod import TipStateOverride
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "magdrake" / "scenarios"
 

@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import ScenarioError, parse_scenario_text
-from magdrake.systems import rod_control as rcs
+from magdrake.systems import rod as rcs
 
 EI_CATHETER = 120e6 * math.pi / 64 * ((1.5e-3) ** 4 - (1.0e-3) ** 4)  # N m^2, Table I tube
 
@@ -168,10 +168,11 @@ class FakeMeshcat:
 
 def test_keyboard_device_commands_and_records(tmp_path):
     mc = FakeMeshcat()
-    rec = rcs.CommandRecorder(tmp_path / "commands.csv", "velocity", "field")
     axis, basis = np.array([1.0, 0, 0]), (np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
     b = DiagramBuilder()
-    kb = b.AddSystem(rcs.KeyboardCommandSource(mc, 0.1, axis, basis, speed=0.01, max_speed=0.05, recorder=rec))
+    kb = b.AddSystem(rcs.KeyboardCommandSource(mc, 0.1, axis, basis, speed=0.01, max_speed=0.05))
+    rec = b.AddSystem(rcs.CommandRecorder.for_device(kb, tmp_path / "commands.csv"))
+    b.Connect(kb.get_output_port(), rec.get_input_port())
     sim = Simulator(b.Build())
     ctx = kb.GetMyContextFromRoot(sim.get_mutable_context())
     assert mc.buttons["Advance (W)"][1] == "KeyW" and mc.sliders["Bend angle (deg)"][1] == ("KeyA", "KeyD")
@@ -191,10 +192,13 @@ def test_keyboard_device_commands_and_records(tmp_path):
     mc.buttons["Stop (X)"][0] += 1
     sim.AdvanceTo(0.35)
     assert kb.get_output_port().Eval(ctx)[0] == 0.0
+    rec.finish_run(rec.GetMyMutableContextFromRoot(sim.get_mutable_context()))  # the last tick's command
+    times, commands = rec.rows(rec.GetMyContextFromRoot(sim.get_context()))  # the rows are Context state
     rec.close()
     table = rcs.read_command_file(tmp_path / "commands.csv")
     assert table.times == pytest.approx([0.0, 0.1, 0.2, 0.3], abs=1e-15)  # one row per change, at the ticks
     assert table.insertion.tolist() == [0.0, 0.01, -0.02, 0.0]
+    assert np.array_equal(times, table.times) and np.array_equal(commands[:, 0], table.insertion)
 
 
 def test_keyboard_controls_in_a_real_meshcat():

@@ -5,7 +5,7 @@ one row per change, first row at t = 0, times strictly increasing; the command i
 (zero-order hold) from a row's time to the next row.  Rows are written with ``repr`` floats (the
 shortest exact round trip), so replaying a recorded file reproduces the run exactly.  Used by the
 scenario checks (:mod:`magdrake.rod_config`) and the input devices
-(:mod:`magdrake.systems.rod_control`).
+(:mod:`magdrake.systems.rod`).
 """
 from __future__ import annotations
 

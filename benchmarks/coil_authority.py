@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from magdrake.builder import build_simulation
+from magdrake.builders import build_simulation
 from magdrake.models.allocation import ElectromagnetAllocator
 from magdrake.models.coil_core import core_saturation_moment
 from magdrake.scenario_io import load_scenario

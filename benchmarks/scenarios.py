@@ -50,7 +50,7 @@ def main(argv=None) -> int:
             segs = ",".join(str(r.n_segments) for r in s.robots if isinstance(r, ContinuumRobot)) or "-"
             rtf = m["realtime_factor"] or 0.0
             goal = ("met" if rtf >= GOAL_RTF else "no") if name in CAPSULE_SCENARIOS else "-"
-            print(f"{name:32s} {m['sim_time_s']:6.2f} {1e3 * s.simulation.time_step:8.2f} {segs:>8s} "
+            print(f"{name:32s} {m['sim_time_s']:6.2f} {1e3 * s.plant_config.time_step:8.2f} {segs:>8s} "
                   f"{m.get('simulate_wall_time_s', float('nan')):8.2f} {rtf:7.2f} {rtf_cpu:7.2f} {goal:>5s}  "
                   f"{m['status']}", flush=True)
     return 0

@@ -227,7 +227,7 @@ def measure(name: str, duration: float, repeat: int = 1) -> dict:
             if best_inst is None or mi["simulate_wall_time_s"] < best_inst[0]["simulate_wall_time_s"]:
                 best_inst = (mi, timers)
     mi, timers = best_inst
-    h = s.simulation.time_step
+    h = s.plant_config.time_step
     steps = round(best_plain["sim_time_s"] / h)
     by_sys = defaultdict(float)
     for (sysname, label), v in timers.self_time.items():

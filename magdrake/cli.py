@@ -46,7 +46,7 @@ def _cmd_check(args) -> int:
     """Load and validate the scenario, then build its diagram without a results folder, set the
     initial conditions and evaluate the initial state once (no simulation): a scenario that
     passes ``check`` builds in ``run``.  Build errors exit 2 naming the field."""
-    from .builder import BuildError, check_build
+    from .builders import BuildError, check_build
     from .scenario_io import load_scenario, short_text
 
     s = load_scenario(args.scenario, _overrides(args))
@@ -55,9 +55,9 @@ def _cmd_check(args) -> int:
     meshcat = None
     if s.outputs.meshcat or s.outputs.replay or (rc.kind == "teleoperation" and rc.input == "keyboard"):
         try:  # as 'run' does (a keyboard-driven rod needs one to build; run it with --meshcat)
-            from pydrake.geometry import Meshcat
+            from .systems.visualization import open_meshcat
 
-            meshcat = Meshcat()
+            meshcat = open_meshcat()  # loopback only (Drake's Meshcat() listens on every interface)
         except RuntimeError as exc:
             raise BuildError(f"{label}: cannot start Meshcat for the check: {exc}") from None
     try:
@@ -65,14 +65,14 @@ def _cmd_check(args) -> int:
     except BuildError as exc:
         raise BuildError(f"{label}: cannot be built: {exc}") from None
     print(f"{label}: ok ({len(s.robots)} robot(s), {len(s.actuators)} actuator(s), "
-          f"{s.simulation.duration} s at time step {s.simulation.time_step} s)")
+          f"{s.simulation.duration} s at time step {s.plant_config.time_step} s)")
     print(f"  diagram built and initial state evaluated in {info['build_time_s']:.2f} s: {info['systems']} systems, "
           f"{info['positions']} plant positions")
     env = s.environment
     if env.anatomy not in ("none", "floor"):
         import numpy as np
 
-        from .environment import contact_method, load_environment_anatomy
+        from .builders.anatomy import contact_method, load_environment_anatomy
 
         a = load_environment_anatomy(env)
         v = a.tet_vertices if len(a.tet_vertices) else a.wall_vertices
@@ -123,7 +123,7 @@ def _cmd_run(args) -> int:
     name = args.scenario or DEFAULT_SCENARIO
     say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, **k, flush=True))
     say(f"magdrake run {name}: loading the scenario")
-    run_sets = [f"simulation.realtime_rate={args.realtime}"] if args.realtime is not None else []
+    run_sets = [f"simulator_config.target_realtime_rate={args.realtime}"] if args.realtime is not None else []
     run_sets += ["outputs.replay=true"] if args.replay else []
     s = load_scenario(name, _overrides(args) + run_sets)
     out = prepare_results_folder(Path(args.out) if args.out else default_run_folder(s.name),
@@ -260,7 +260,7 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, help="override simulation.duration (s)")
     r.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view on localhost")
     r.add_argument("--realtime", type=float, metavar="R",
-                   help="pace the simulation to R x wall-clock time (sets simulation.realtime_rate; 1 = real time)")
+                   help="pace the simulation to R x wall-clock time (sets simulator_config.target_realtime_rate; 1 = real time)")
     r.add_argument("--replay", action="store_true",
                    help="record the Meshcat view and save replay.html in the results folder (sets outputs.replay)")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -308,7 +308,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from .builder import BuildError
+    from .builders import BuildError
     from .scenario_io import ScenarioError
 
     argv = sys.argv[1:] if argv is None else list(argv)

@@ -5,7 +5,7 @@ shows them; files in ``anatomies/``) or a mesh file: a surface (STL, OBJ, PLY) o
 volume (Gmsh ``.msh`` v2/v4, legacy VTK).  A relative path is looked up in the working directory,
 then in the bundled ``anatomies/`` folder.  ``unit`` and ``scale`` convert the file to metres
 (they also scale a bundled anatomy, e.g. 1.3 for a distended stomach).  The anatomy is put in
-the plant by :func:`magdrake.environment.add_environment_anatomy`.
+the plant by :func:`magdrake.builders.anatomy.add_environment_anatomy`.
 """
 from __future__ import annotations
 

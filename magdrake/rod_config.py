@@ -2,7 +2,7 @@
 
 Kept apart from ``scenario.py`` so that the rod capability can grow without touching the rest;
 ``Scenario.rod_control`` holds one :class:`RodControlConfig`.  The wiring is in
-:mod:`magdrake.rod_builder`, the systems in :mod:`magdrake.systems.rod`.
+:mod:`magdrake.builders.rods`, the systems in :mod:`magdrake.systems.rod`.
 
 Command vector (every input device, docs/continuum_robot.md "Control"): ``[insertion, d_x, d_y,
 d_z]``; insertion is a speed (m/s) or a position (m) and d the commanded field direction

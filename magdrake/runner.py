@@ -121,7 +121,7 @@ def compute_metrics(sim, data: np.ndarray) -> dict:
     and the commanded rotation axis n x heading* (as lines, sign-free).
     """
     cols = {c: i for i, c in enumerate(sim.logger.columns)}
-    rolling = sim.scenario.controller.kind == "rolling"
+    rolling = getattr(sim.scenario.controller, "kind", "") == "rolling"
     g = np.asarray(sim.scenario.simulation.gravity, float)
     up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
     out = {}
@@ -159,7 +159,7 @@ def compute_metrics(sim, data: np.ndarray) -> dict:
             entry["final_position_m"] = data[-1, [cols[f"{name}.{k}"] for k in ("x_m", "y_m", "z_m")]].tolist()
         out[name] = entry
     if "rods" in sim.handles:
-        from .rod_builder import rod_metrics
+        from .builders.rods import rod_metrics
 
         out.update(rod_metrics(sim, data, sim.logger.columns))
     return out
@@ -201,9 +201,9 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
     ``progress(t, duration, wall)`` is called between chunks of the loop; ``stage(text)`` with a
     line for each stage of the build and its time.
     """
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-    from .builder import build_simulation, set_initial_conditions
+    from .builders import build_simulation, count_leaf_systems, set_initial_conditions
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -219,12 +219,11 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             (out_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario))
             sim = build_simulation(scenario, out_dir, meshcat=meshcat)
             if stage is not None:
-                n_sys = len(sim.diagram.GetSystems())
+                n_sys = count_leaf_systems(sim.diagram)
                 stage(f"diagram built in {time.perf_counter() - wall0:.2f} s ({n_sys} systems, "
                       f"{sim.plant.num_positions()} plant positions)")
             simulator = Simulator(sim.diagram)
-            ApplySimulatorConfig(SimulatorConfig(target_realtime_rate=scenario.simulation.realtime_rate,
-                                                 publish_every_time_step=False), simulator)
+            ApplySimulatorConfig(scenario.simulator_config, simulator)
             root = simulator.get_mutable_context()
             sim_context = root
             set_initial_conditions(sim, root)
@@ -276,7 +275,7 @@ def _simulate(sim, simulator, root, state: dict, progress, wall0) -> tuple[str, 
     """Advance to the scenario's duration in chunks; returns ``(status, message)``."""
     scenario = sim.scenario
     duration = scenario.simulation.duration
-    chunk = max(duration / 100.0, scenario.simulation.time_step)
+    chunk = max(duration / 100.0, scenario.plant_config.time_step)
     env = sim.handles.get("environment")
     if env is not None and env.sheaths:  # the sheath lock is updated between chunks
         chunk = min(chunk, env.max_chunk)
@@ -335,7 +334,7 @@ def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path, state: dic
         metrics["robots"] = compute_metrics(sim, data)
         mon = sim.handles.get("contact_monitor")
         if mon is not None and sim_context is not None:
-            for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.simulation.time_step).items():
+            for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.plant_config.time_step).items():
                 metrics["robots"].setdefault(name, {}).update(c)
     except Exception as exc:  # never lose the run over a metrics problem
         metrics["events"].append({"time": metrics["sim_time_s"], "kind": "metrics",

@@ -1,7 +1,9 @@
 """Scenario files: a typed dataclass tree loaded with Drake's ``yaml_load_typed``.
 
-A scenario describes one simulation: ``simulation`` (duration, time step, rates, seed),
-``environment`` (anatomy, rigid or soft, material, friction), ``robots`` (a list of tagged
+A scenario describes one simulation: ``simulation`` (duration, rates, seed, gravity), Drake's
+own ``simulator_config`` (``SimulatorConfig``: real-time pace), ``plant_config``
+(``MultibodyPlantConfig``: time step, contact approximation) and ``visualization``
+(``VisualizationConfig``: the Meshcat view), ``environment`` (anatomy, rigid or soft, material, friction), ``robots`` (a list of tagged
 variants), ``actuators`` (a list of tagged variants), ``sensors``, ``trajectory``,
 ``controller``, ``estimator`` and ``outputs``.  Every number is SI unless the field name says
 otherwise (``*_deg`` fields are degrees, the only user-interface unit we accept).
@@ -19,7 +21,12 @@ the ``Union`` lists, so existing scenario files keep loading.
 
 import dataclasses as dc
 from dataclasses import dataclass, field
-from typing import List, Union
+from typing import List, Optional, Union
+
+from pydrake.geometry import Rgba
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.visualization import VisualizationConfig
 
 from .config_fields import ANGLE_DEG, DIRECTION, NAME, OFFSET, POSITION
 from .config_fields import config_field as _f
@@ -41,12 +48,13 @@ class Pose:
 
 @dataclass
 class SimulationConfig:
+    """The run: duration, rates, seed, gravity, workspace.  The plant step, the contact
+    approximation and the real-time pace are Drake's own configs at the top level of the scenario
+    (``plant_config``, ``simulator_config``: see :data:`DRAKE_CONFIG_FIELDS`)."""
+
     duration: float = _f(5.0, "s", "simulated time (at most 10 million time steps, 2 million log rows)", gt=0.0, max=1e4,
                          why="up to 2.8 h of simulated time, longer than any procedure")
-    time_step: float = _f(1e-3, "s", "MultibodyPlant discrete time step", gt=0.0, min=1e-5, max=0.05,
-                          why="below 10 us a run takes hours of wall time; above 50 ms contact and "
-                              "control are unstable")
-    control_rate: float = _f(50.0, "Hz", "controller and allocation update rate (at most 1 / time_step)",
+    control_rate: float = _f(50.0, "Hz", "controller and allocation update rate (at most 1 / plant_config.time_step)",
                              gt=0.0, min=0.01, max=1e5, why="no faster than the plant step")
     log_rate: float = _f(100.0, "Hz", "rate of rows written to timeseries.csv", gt=0.0, min=0.01, max=1e4,
                          why="10 kHz logging already writes a row every 0.1 ms")
@@ -54,13 +62,8 @@ class SimulationConfig:
                           why="a 32-bit unsigned seed")
     gravity: List[float] = _f([0.0, 0.0, -9.81], "m/s^2", "gravity vector in world", length=3, min=-100.0,
                               max=100.0, why="within 10 g")
-    realtime_rate: float = _f(0.0, "", "pace to wall clock (1 = real time, 0 = as fast as possible)", min=0.0,
-                              max=1e3, why="a pace target, 0 (none) to 1000x real time")
     workspace_radius: float = _f(2.0, "m", "a robot farther than this from the world origin is reported as leaving the workspace",
                                  gt=0.0, min=1e-3, max=100.0, why="1 mm to 100 m")
-    contact_approximation: str = _f("sap", "", "Drake's discrete contact approximation (all use the SAP solver, "
-                                    "which the implicit rod stiffness needs); 'lagged' suits point contact with "
-                                    "wall_boxes (docs/contact.md)", choices=["sap", "lagged", "similar"])
 
 
 @dataclass
@@ -162,7 +165,7 @@ class ContinuumRobot:
     """A magnetic continuum robot (catheter, bronchoscope): a tube discretised into segments.
 
     Physics in ``models.rod`` / ``plant.continuum_robot``; control and scenario wiring in
-    ``magdrake.rod_builder``.
+    ``magdrake.builders.rods``.
     """
 
     name: str = _f("catheter", "", "unique robot name", **NAME)
@@ -358,6 +361,25 @@ class TrajectoryConfig:
 
 
 @dataclass
+class PythonSystem:
+    """Your own LeafSystem in place of a built-in part (a plug-in).
+
+    ``factory`` names a function, ``"package.module:function"`` or ``"path/to/file.py:function"``
+    (relative to the current folder), called as ``factory(station, scenario, **params)`` that
+    returns a LeafSystem with the port contract of the part it replaces (``controller``,
+    ``estimator``, a ``trajectories`` entry or ``allocation``; see docs/architecture.md).  Its
+    input ports are connected by name; ``magdrake check`` reports a missing port or a wrong size.
+    """
+
+    factory: str = _f("", "", "'package.module:function' or 'file.py:function' returning a LeafSystem",
+                      max_len=512)
+    robot: str = _f("", "", "the robot it serves ('' = the first): a trajectory's or an estimator's robot",
+                    max_len=64)
+    params: str = _f("{}", "", "keyword arguments of the factory: a mapping of numbers, strings, booleans and "
+                     "lists of them", yaml_mapping=True, max_len=100_000)
+
+
+@dataclass
 class ControllerConfig:
     """Motion control and actuator allocation (paper section III.C)."""
 
@@ -414,7 +436,7 @@ class SensorArrayConfig:
     noise_std: float = _f(13e-9, "T", "per-axis Gaussian noise standard deviation", min=0.0, max=0.01,
                           why="magnetometers have nT-uT noise")
     bias: float = _f(0.0, "T", "constant per-axis bias", min=0.0, max=0.01, why="Earth's field is 50 uT")
-    sample_rate: float = _f(200.0, "Hz", "sampling rate (at most 1 / time_step)", gt=0.0, min=0.01, max=1e5,
+    sample_rate: float = _f(200.0, "Hz", "sampling rate (at most 1 / plant_config.time_step)", gt=0.0, min=0.01, max=1e5,
                             why="no faster than the plant step")
     saturation: float = _f(0.0, "T", "per-axis measurement range (0: none)", min=0.0, max=100.0,
                            why="magnetometer ranges are mT to a few T")
@@ -484,26 +506,146 @@ class OutputsConfig:
     plots: bool = _f(False, "", "write PNG plots into plots/")
 
 
+# ---------------------------------------------------------------------------------------------
+# Drake's config types embedded in the scenario (as in the MIT manipulation course's station)
+# ---------------------------------------------------------------------------------------------
+#: The SAP-based discrete contact approximations magdrake supports.
+SAP_APPROXIMATIONS = ["sap", "lagged", "similar"]
+
+#: Validation metadata (the keys of :mod:`magdrake.config_fields`) of the fields of Drake's config
+#: classes, which are not dataclasses and so carry none of their own.  Every field of each class
+#: is listed; ``magdrake.scenario_io`` checks the raw YAML against Drake's field names and types,
+#: then these ranges and choices, by dotted path (``plant_config.time_step``).
+DRAKE_CONFIG_FIELDS = {
+    MultibodyPlantConfig: {
+        "time_step": dict(unit="s", doc="MultibodyPlant discrete time step", gt=0.0, min=1e-5, max=0.05,
+                          why="below 10 us a run takes hours of wall time; above 50 ms contact and control "
+                              "are unstable (magdrake needs a discrete plant)"),
+        "use_sampled_output_ports": dict(doc="Drake: output ports sampled at the plant step (true) or "
+                                             "computed live from the state (false)"),
+        "penetration_allowance": dict(unit="m", doc="Drake: penetration used to estimate point-contact "
+                                      "stiffness where none is given (magdrake gives its own)", gt=0.0,
+                                      max=1.0, why="a penetration of at most 1 m"),
+        "stiction_tolerance": dict(unit="m/s", doc="Drake: slip speed of the regularised friction model",
+                                   gt=0.0, max=1.0, why="a slip speed of at most 1 m/s"),
+        "contact_model": dict(doc="Drake's contact model; magdrake's hydroelastic anatomy contact needs "
+                                  "'hydroelastic_with_fallback' (docs/contact.md)",
+                              choices=["point", "hydroelastic", "hydroelastic_with_fallback"]),
+        "discrete_contact_approximation": dict(
+            doc="Drake's discrete contact approximation (all use the SAP solver, which the implicit rod "
+                "stiffness needs); 'lagged' suits point contact with wall_boxes (docs/contact.md)",
+            choices=SAP_APPROXIMATIONS,
+            why="Drake also accepts 'tamsi', but the continuum robot's implicit joint stiffness needs a "
+                "SAP-based approximation"),
+        "sap_near_rigid_threshold": dict(doc="Drake: SAP near-rigid regime threshold (0 switches it off)",
+                                         min=0.0, max=1e3, why="Drake's default is 1; 0 disables it"),
+        "contact_surface_representation": dict(doc="Drake: hydroelastic contact surface mesh",
+                                               choices=["triangle", "polygon"]),
+        "adjacent_bodies_collision_filters": dict(doc="Drake: filter collisions between bodies joined by "
+                                                      "a joint"),
+    },
+    SimulatorConfig: {
+        "integration_scheme": dict(doc="Drake: integrator of continuous states (magdrake's plant is "
+                                       "discrete)",
+                                   choices=["bogacki_shampine3", "cenic", "explicit_euler", "implicit_euler",
+                                            "radau1", "radau3", "runge_kutta2", "runge_kutta3",
+                                            "runge_kutta5", "semi_explicit_euler", "velocity_implicit_euler"]),
+        "max_step_size": dict(unit="s", doc="Drake: largest integrator step", gt=0.0, max=1e4,
+                              why="at most the longest duration"),
+        "accuracy": dict(doc="Drake: integrator accuracy with error control", gt=0.0, max=1.0,
+                         why="a relative accuracy"),
+        "use_error_control": dict(doc="Drake: integrator error control"),
+        "start_time": dict(unit="s", doc="Drake: initial time; magdrake runs start at 0", min=0.0, max=0.0,
+                           why="duration, trajectories, logs and metrics count from t = 0"),
+        "target_realtime_rate": dict(doc="pace to wall clock (1 = real time, 0 = as fast as possible)",
+                                     min=0.0, max=1e3, why="a pace target, 0 (none) to 1000x real time"),
+        "publish_every_time_step": dict(doc="Drake: publish after every step (magdrake's publishers are "
+                                            "periodic)"),
+    },
+    VisualizationConfig: {
+        "lcm_bus": dict(doc="Drake's LCM bus; not used: magdrake draws to Meshcat only", choices=["default"],
+                        why="magdrake publishes no LCM"),
+        "publish_period": dict(unit="s", doc="Meshcat update period of the geometry, contact and magdrake "
+                               "arrows (also the replay keyframe period)", gt=0.0, min=1e-3, max=10.0,
+                               why="from 1000 to 0.1 updates per second"),
+        "publish_illustration": dict(doc="draw the illustration geometry"),
+        "default_illustration_color": dict(doc="colour of illustration geometry that has none"),
+        "publish_proximity": dict(doc="draw the collision (proximity) geometry, hidden until shown"),
+        "default_proximity_color": dict(doc="colour of proximity geometry that has none"),
+        "initial_proximity_alpha": dict(doc="opacity of the proximity geometry", min=0.0, max=1.0,
+                                        why="an opacity"),
+        "publish_contacts": dict(doc="draw contact force arrows (Drake's ContactVisualizer, scaled by magdrake)"),
+        "publish_inertia": dict(doc="not used by magdrake (no inertia geometry is drawn)"),
+        "enable_meshcat_creation": dict(doc="not used: magdrake opens a Meshcat only with --meshcat, "
+                                            "outputs.meshcat or outputs.replay"),
+        "delete_on_initialization_event": dict(doc="clear the drawn geometry when a simulation initialises"),
+        "enable_alpha_sliders": dict(doc="Meshcat opacity sliders for the geometry"),
+    },
+    Rgba: {
+        "rgba": dict(doc="red, green, blue, alpha", length=4, min=0.0, max=1.0, why="colour components"),
+    },
+}
+
+#: Scenario fields that moved into Drake's configs: (class name, old field) -> new dotted path.
+MOVED_FIELDS = {
+    ("SimulationConfig", "time_step"): "plant_config.time_step",
+    ("SimulationConfig", "contact_approximation"): "plant_config.discrete_contact_approximation",
+    ("SimulationConfig", "realtime_rate"): "simulator_config.target_realtime_rate",
+}
+
+
+def default_plant_config() -> MultibodyPlantConfig:
+    """magdrake's plant defaults: a 1 ms discrete step and the SAP solver (Drake's default
+    approximation is 'lagged')."""
+    return MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap")
+
+
+def default_simulator_config() -> SimulatorConfig:
+    """Drake's defaults: as fast as possible (target_realtime_rate 0)."""
+    return SimulatorConfig(target_realtime_rate=0.0, publish_every_time_step=False)
+
+
+def default_visualization_config() -> VisualizationConfig:
+    """magdrake's Meshcat defaults: 30 updates per second, proximity geometry (translucent orange
+    when shown) and inertia off."""
+    return VisualizationConfig(publish_period=1.0 / 30.0, publish_proximity=False, publish_inertia=False,
+                               default_proximity_color=Rgba(0.8, 0.5, 0.2, 0.4))
+
+
 @dataclass
 class Scenario:
     name: str = _f("unnamed", "", "scenario name, also the default results folder name: letters, digits, "
                    "'_', '-', '+', '.'", text="folder", max_len=100)
     description: str = _f("", "", "one line shown by 'magdrake list'", max_len=1000)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    simulator_config: SimulatorConfig = field(default_factory=default_simulator_config, metadata=dict(
+        doc="Drake's SimulatorConfig, applied with ApplySimulatorConfig (target_realtime_rate paces the run)"))
+    plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config, metadata=dict(
+        doc="Drake's MultibodyPlantConfig of the plant (time_step, discrete_contact_approximation, ...)"))
+    visualization: VisualizationConfig = field(default_factory=default_visualization_config, metadata=dict(
+        doc="Drake's VisualizationConfig of the Meshcat view (publish_period, publish_proximity, ...)"))
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     robots: List[RobotConfig] = _f([], "", "the robots (at least one, unless an anatomy is simulated alone)",
                                    max_items=32)
     actuators: List[ActuatorConfig] = _f([], "", "the magnetic actuators", max_items=32)
     sensors: List[SensorArrayConfig] = _f([], "", "magnetometer arrays", max_items=32)
-    trajectories: List[TrajectoryConfig] = _f([], "", "desired poses, one per robot at most", max_items=32)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    trajectories: List[Union[TrajectoryConfig, PythonSystem]] = _f(
+        [], "", "desired poses, one per robot at most (or !PythonSystem plug-ins)", max_items=32)
+    controller: Union[ControllerConfig, PythonSystem] = field(default_factory=ControllerConfig, metadata=dict(
+        doc="the capsule controller and its allocation, or a !PythonSystem plug-in"))
+    allocation: Optional[PythonSystem] = field(default=None, metadata=dict(
+        doc="a !PythonSystem plug-in in place of the controller's built-in allocation (none: built in)"))
     rod_control: RodControlConfig = field(default_factory=RodControlConfig)
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    estimator: Union[EstimatorConfig, PythonSystem] = field(default_factory=EstimatorConfig, metadata=dict(
+        doc="the pose estimator, or a !PythonSystem plug-in"))
     outputs: OutputsConfig = field(default_factory=OutputsConfig)
 
 
 def field_metadata(cls, name: str) -> dict:
-    """The validation metadata of dataclass field ``name`` of ``cls``."""
+    """The validation metadata of field ``name`` of ``cls`` (a dataclass or one of Drake's config
+    classes of :data:`DRAKE_CONFIG_FIELDS`)."""
+    if cls in DRAKE_CONFIG_FIELDS:
+        return dict(DRAKE_CONFIG_FIELDS[cls][name])
     for f in dc.fields(cls):
         if f.name == name:
             return dict(f.metadata)

@@ -24,6 +24,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
+import numpy as np
 import yaml
 
 from . import scenario as sc
@@ -37,7 +38,7 @@ MAX_FILE_BYTES = 16 * 1024 * 1024
 MAX_YAML_NODES = 1_000_000
 #: Deepest YAML nesting (a scenario needs about 6 levels).
 MAX_YAML_DEPTH = 64
-#: Most time steps of one run (duration / time_step).
+#: Most time steps of one run (simulation.duration / plant_config.time_step).
 MAX_STEPS = 10_000_000
 #: Most rows of timeseries.csv (duration x log_rate).
 MAX_LOG_ROWS = 2_000_000
@@ -297,12 +298,30 @@ def resolve_scenario_source(name_or_path: str) -> tuple[str, str]:
 # ---------------------------------------------------------------------------------------------
 # Schema walk over the raw tree
 # ---------------------------------------------------------------------------------------------
+def is_record(tp) -> bool:
+    """Whether ``tp`` is a schema class with named fields: a dataclass of :mod:`magdrake.scenario`
+    or one of Drake's config classes embedded in it (:data:`magdrake.scenario.DRAKE_CONFIG_FIELDS`:
+    ``MultibodyPlantConfig``, ``SimulatorConfig``, ``VisualizationConfig``, ``Rgba``)."""
+    return dc.is_dataclass(tp) or tp in sc.DRAKE_CONFIG_FIELDS
+
+
 def record_hints(cls) -> dict[str, Any]:
+    """Field name -> type of a schema class (:func:`is_record`), in declaration order; a Drake
+    array field (``Rgba.rgba``) is a list of numbers."""
+    if cls in sc.DRAKE_CONFIG_FIELDS:
+        return {f.name: (typing.List[float] if f.type is np.ndarray else f.type) for f in cls.__fields__}
     return typing.get_type_hints(cls, vars(sc))
 
 
-def _metas(cls) -> dict[str, Any]:
+def record_metas(cls) -> dict[str, Any]:
+    """Field name -> validation metadata (:mod:`magdrake.config_fields` keys) of a schema class."""
+    if cls in sc.DRAKE_CONFIG_FIELDS:
+        return {f.name: sc.DRAKE_CONFIG_FIELDS[cls].get(f.name, {}) for f in cls.__fields__}
     return {f.name: f.metadata for f in dc.fields(cls)}
+
+
+_hints = record_hints
+_metas = record_metas
 
 
 def _type_name(tp) -> str:
@@ -314,7 +333,7 @@ def _type_name(tp) -> str:
         if all(dc.is_dataclass(a) for a in args):
             return "a mapping tagged one of " + ", ".join("!" + a.__name__ for a in args)
         return " or ".join(_type_name(a) for a in args)
-    if dc.is_dataclass(tp):
+    if is_record(tp):
         return f"a mapping ({tp.__name__})"
     return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(tp, str(tp))
 
@@ -384,7 +403,7 @@ def check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
         for i, item in enumerate(value):
             check_raw(item, item_tp, f"{path}[{i}]", errors, meta)
         return
-    if dc.is_dataclass(tp):
+    if is_record(tp):
         if not isinstance(value, dict):
             errors.append(f"{path or '<top>'}: expected {_type_name(tp)}, got {describe_value(value)}")
             return
@@ -392,17 +411,28 @@ def check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
             errors.append(f"{path}: unknown type tag !{short_text(value.tag, 60)}; expected !{tp.__name__}")
             return
         hints = record_hints(tp)
-        metas = _metas(tp)
+        metas = record_metas(tp)
         for key, sub in value.items():
             name = short_text(key, 60)
             sub_path = f"{path}.{name}" if path else name
+            moved = sc.MOVED_FIELDS.get((tp.__name__, key))
+            if moved is not None:
+                head, tail = moved.split(".", 1)
+                shown = dump_raw(sub).strip().removesuffix("...").strip() if not isinstance(sub, (dict, list)) else "..."
+                errors.append(f"{sub_path} moved to {moved} (Drake's "
+                              f"{record_hints(sc.Scenario)[head].__name__}): write '{head}: {{{tail}: "
+                              f"{short_text(shown, 40)}}}' at the top level of the scenario instead")
+                continue
             if key not in hints:
                 close = difflib.get_close_matches(str(key), list(hints), n=1) if len(str(key)) <= 100 else []
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
                 errors.append(f"{sub_path}: unknown field{hint}; {tp.__name__} has fields "
                               + ", ".join(hints))
                 continue
+            before = len(errors)
             check_raw(sub, hints[key], sub_path, errors, metas.get(key))
+            if tp in sc.DRAKE_CONFIG_FIELDS and len(errors) == before:
+                _check_drake_value(sub, metas.get(key) or {}, sub_path, errors)
         return
     if tp in (float, int) and (isinstance(value, BigNumber) or (
             isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2**63)):
@@ -423,6 +453,9 @@ def check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
         if not isinstance(value, bool):
             errors.append(f"{path}: expected true or false, got {describe_value(value)}")
         return
+    if tp is str and (meta or {}).get("yaml_mapping") and isinstance(value, dict):
+        _check_plain_mapping(value, path, errors)
+        return
     if tp is str:
         if not isinstance(value, str):
             errors.append(f"{path}: expected a string, got {describe_value(value)}")
@@ -436,6 +469,63 @@ def check_raw(value, tp, path: str, errors: list[str], meta=None) -> None:
         return
 
 
+def _check_plain_mapping(value, path: str, errors: list[str], depth: int = 0) -> None:
+    """A plug-in's ``params``: string keys; numbers, strings, booleans, null and lists or mappings of
+    them (at most 8 levels, 100 000 values in all)."""
+    count = [0]
+
+    def walk(v, p, d):
+        count[0] += 1
+        if count[0] > 100_000:
+            errors.append(f"{path}: more than 100,000 values")
+            return False
+        if d > 8:
+            errors.append(f"{p}: nested more than 8 levels")
+            return False
+        if isinstance(v, dict):
+            for k, sub in v.items():
+                if not isinstance(k, str) or not k.isidentifier():
+                    errors.append(f"{p}: keys must be Python identifiers (keyword arguments), got {short_text(repr(k), 40)}")
+                    return False
+                if not walk(sub, f"{p}.{k}", d + 1):
+                    return False
+        elif isinstance(v, list):
+            for i, sub in enumerate(v):
+                if not walk(sub, f"{p}[{i}]", d + 1):
+                    return False
+        elif isinstance(v, BigNumber) or not (v is None or isinstance(v, (bool, int, float, str))):
+            errors.append(f"{p}: expected a number, string, boolean, list or mapping, got {describe_value(v)}")
+            return False
+        elif isinstance(v, float) and not math.isfinite(v):
+            errors.append(f"{p}: must be a finite number, got {v}")
+            return False
+        return True
+
+    walk(value, path, depth)
+
+
+def plugin_params(system) -> dict:
+    """The keyword arguments of a ``PythonSystem`` plug-in (its ``params`` YAML mapping)."""
+    text = system.params if isinstance(system.params, str) else dump_raw(system.params)
+    value = load_yaml_text(text, "params") if text.strip() else {}
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ScenarioError(f"params: expected a mapping of keyword arguments, got {describe_value(value)}")
+    return dict(value)
+
+
+def _check_drake_value(value, meta: dict, path: str, errors: list[str]) -> None:
+    """Ranges, choices and lengths of a field of Drake's config classes, checked on the raw value
+    (Drake's own checks, e.g. of an Rgba, run during the typed load and name no path)."""
+    if "choices" in meta and value not in meta["choices"]:
+        why = f" ({meta['why']})" if meta.get("why") else ""
+        errors.append(f"{path}: must be one of {meta['choices']}, got {short_text(repr(value), 70)}{why}")
+    if "length" in meta and isinstance(value, list) and len(value) != meta["length"]:
+        errors.append(f"{path}: expected {meta['length']} values, got {len(value)}")
+    _check_values(value, meta, path, meta.get("unit", ""), errors)
+
+
 def _for_drake(value, tp):
     """Copy of the raw tree with tags only where the schema has a Union (Drake's rule)."""
     origin = typing.get_origin(tp)
@@ -443,17 +533,19 @@ def _for_drake(value, tp):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        if all(dc.is_dataclass(a) for a in args) and isinstance(value, dict):
+        if len(args) > 1 and all(dc.is_dataclass(a) for a in args) and isinstance(value, dict):
             tag = value.tag if isinstance(value, Tagged) else args[0].__name__
             cls = next(a for a in args if a.__name__ == tag)
             return Tagged(tag, _for_drake(value, cls))
-        return _for_drake(value, args[0])
+        return _for_drake(dict(value) if isinstance(value, Tagged) else value, args[0])
     if origin in (list, typing.List):
         (item_tp,) = typing.get_args(tp)
         return [_for_drake(v, item_tp) for v in value]
-    if dc.is_dataclass(tp):
+    if is_record(tp):
         hints = record_hints(tp)
-        return {k: _for_drake(v, hints[k]) for k, v in value.items()}
+        metas = record_metas(tp)
+        return {k: (dump_raw(v).strip() if isinstance(v, dict) and (metas.get(k) or {}).get("yaml_mapping")
+                    else _for_drake(v, hints[k])) for k, v in value.items()}
     return value
 
 
@@ -503,10 +595,10 @@ _IDENTIFIER = re.compile(r"\w[\w-]*")
 _FOLDER = re.compile(r"\w[\w.+-]*")
 
 
-def _check_text(value: str, f, path: str, errors: list[str]) -> None:
-    kind = f.metadata.get("text")
+def _check_text(value: str, meta, default, path: str, errors: list[str]) -> None:
+    kind = meta.get("text")
     if kind == "identifier":
-        if value == "" and f.default == "":
+        if value == "" and default == "":
             return
         if not _IDENTIFIER.fullmatch(value):
             errors.append(f"{path}: must be a name of letters, digits, '_' and '-' (used in signal and column "
@@ -514,7 +606,7 @@ def _check_text(value: str, f, path: str, errors: list[str]) -> None:
     elif kind == "folder":
         if not _FOLDER.fullmatch(value) or ".." in value:
             errors.append(f"{path}: must be a safe folder name (it names the results folder): 1-"
-                          f"{f.metadata.get('max_len', 100)} letters, digits, '_', '-', '+' and '.', starting with a "
+                          f"{meta.get('max_len', 100)} letters, digits, '_', '-', '+' and '.', starting with a "
                           f"letter, digit or '_', without path separators or '..', got {short_text(repr(value), 70)}")
 
 
@@ -534,20 +626,23 @@ def check_ranges(obj, path: str, errors: list[str]) -> None:
         for i, item in enumerate(obj):
             check_ranges(item, f"{path}[{i}]", errors)
         return
-    if not dc.is_dataclass(obj):
+    if not is_record(type(obj)):
         return
     before = len(errors)
-    for f in dc.fields(obj):
-        value = getattr(obj, f.name)
-        p = f"{path}.{f.name}" if path else f.name
-        meta = f.metadata
+    defaults = {f.name: f.default for f in dc.fields(obj)} if dc.is_dataclass(obj) else {}
+    for name, meta in record_metas(type(obj)).items():
+        value = getattr(obj, name)
+        if isinstance(value, np.ndarray):  # a Drake array field (Rgba.rgba)
+            value = value.tolist()
+        p = f"{path}.{name}" if path else name
         unit = meta.get("unit", "")
         if "choices" in meta and value not in meta["choices"]:
-            errors.append(f"{p}: must be one of {meta['choices']}, got {short_text(repr(value), 70)}")
+            why = f" ({meta['why']})" if meta.get("why") and not any(k in meta for k in ("min", "max", "gt", "lt")) else ""
+            errors.append(f"{p}: must be one of {meta['choices']}, got {short_text(repr(value), 70)}{why}")
         if "length" in meta and isinstance(value, list) and len(value) != meta["length"]:
             errors.append(f"{p}: expected {meta['length']} values, got {len(value)}")
         if isinstance(value, str):
-            _check_text(value, f, p, errors)
+            _check_text(value, meta, defaults.get(name), p, errors)
         _check_values(value, meta, p, unit, errors)
         check_ranges(value, p, errors)
     hook = getattr(obj, "validate", None)
@@ -584,23 +679,24 @@ def _sensor_count(c: sc.SensorArrayConfig) -> int:
 
 def _check_simulation(s: sc.Scenario, errors: list[str]) -> None:
     sim = s.simulation
-    steps = sim.duration / sim.time_step
+    dt = s.plant_config.time_step
+    steps = sim.duration / dt
     if steps > MAX_STEPS:
-        errors.append(f"simulation.duration: {sim.duration} s at time_step {sim.time_step} s is {steps:.3g} steps; "
+        errors.append(f"simulation.duration: {sim.duration} s at plant_config.time_step {dt} s is {steps:.3g} steps; "
                       f"accepted at most {MAX_STEPS:.0e} (shorten the duration or raise the time step)")
-    if sim.duration < sim.time_step:
-        errors.append(f"simulation.duration: must be >= time_step ({sim.time_step} s), got {sim.duration}")
+    if sim.duration < dt:
+        errors.append(f"simulation.duration: must be >= plant_config.time_step ({dt} s), got {sim.duration}")
     rows = sim.duration * sim.log_rate
     if rows > MAX_LOG_ROWS:
         errors.append(f"simulation.log_rate: {sim.log_rate} Hz over {sim.duration} s is {rows:.3g} rows of "
                       f"timeseries.csv; accepted at most {MAX_LOG_ROWS:.0e}")
-    plant_rate = 1.0 / sim.time_step
+    plant_rate = 1.0 / dt
     if sim.control_rate > plant_rate * (1 + 1e-9):
-        errors.append(f"simulation.control_rate: must be <= 1 / time_step ({plant_rate:g} Hz), the plant's rate, "
-                      f"got {sim.control_rate}")
+        errors.append(f"simulation.control_rate: must be <= 1 / plant_config.time_step ({plant_rate:g} Hz), the "
+                      f"plant's rate, got {sim.control_rate}")
     for i, c in enumerate(s.sensors):
         if c.sample_rate > plant_rate * (1 + 1e-9):
-            errors.append(f"sensors[{i}].sample_rate: must be <= 1 / simulation.time_step ({plant_rate:g} Hz), "
+            errors.append(f"sensors[{i}].sample_rate: must be <= 1 / plant_config.time_step ({plant_rate:g} Hz), "
                           f"got {c.sample_rate}")
 
 
@@ -688,6 +784,13 @@ def _check_trajectories(s: sc.Scenario, errors: list[str]) -> None:
     followed = []
     for i, t in enumerate(s.trajectories):
         name = t.robot or (robot_names[0] if robot_names else "")
+        if isinstance(t, sc.PythonSystem):
+            if name not in capsule_names:
+                errors.append(f"trajectories[{i}].robot: '{name}' is not a capsule; capsules are {capsule_names}")
+            elif name in followed:
+                errors.append(f"trajectories[{i}].robot: robot '{name}' already has a trajectory")
+            followed.append(name)
+            continue
         if name not in robot_names:
             errors.append(f"trajectories[{i}].robot: '{t.robot}' is not a robot name; robots are {robot_names}")
         elif name not in capsule_names:
@@ -750,8 +853,31 @@ def _check_sensors(s: sc.Scenario, errors: list[str]) -> None:
                     break
 
 
+def _check_plugins(s: sc.Scenario, errors: list[str]) -> None:
+    """Each ``!PythonSystem`` names a factory as 'module:function' or 'file.py:function'."""
+    parts = [("controller", s.controller), ("estimator", s.estimator), ("allocation", s.allocation)]
+    parts += [(f"trajectories[{i}]", t) for i, t in enumerate(s.trajectories)]
+    for path, part in parts:
+        if not isinstance(part, sc.PythonSystem):
+            continue
+        mod, sep, fn = part.factory.rpartition(":")
+        if not sep or not mod or not fn.isidentifier():
+            errors.append(f"{path}.factory: expected 'package.module:function' or 'file.py:function', got "
+                          f"{short_text(repr(part.factory), 80)}")
+        try:
+            plugin_params(part)
+        except ScenarioError as exc:
+            errors.append(f"{path}.{exc}")
+    if s.allocation is not None and not (isinstance(s.controller, sc.PythonSystem)
+                                         or s.controller.kind == "capsule_pid"):
+        errors.append("allocation: a plug-in allocation turns a controller's targets into commands; "
+                      "controller.kind must be 'capsule_pid' (or the controller a plug-in)")
+
+
 def _check_estimator(s: sc.Scenario, errors: list[str]) -> None:
     e = s.estimator
+    if isinstance(e, sc.PythonSystem):
+        return
     if e.kind == "none":
         return
     if not s.sensors:
@@ -827,6 +953,7 @@ def _check_cross(s: sc.Scenario, errors: list[str]) -> None:
     _check_trajectories(s, errors)
     _check_sensors(s, errors)
     _check_estimator(s, errors)
+    _check_plugins(s, errors)
     _check_rods(s, errors)
 
 
@@ -945,9 +1072,16 @@ def _to_tree(obj, tp):
         if dc.is_dataclass(item_tp):  # a single-variant union collapses; keep its tag visible
             return [Tagged(type(v).__name__, _to_tree(v, item_tp)) for v in obj]
         return [_to_tree(v, item_tp) for v in obj]
-    if dc.is_dataclass(tp):
-        hints = record_hints(tp)
-        return {f.name: _to_tree(getattr(obj, f.name), hints[f.name]) for f in dc.fields(tp)}
+    if is_record(tp):
+        out = {}
+        metas = record_metas(tp)
+        for name, sub_tp in record_hints(tp).items():
+            value = getattr(obj, name)
+            if (metas.get(name) or {}).get("yaml_mapping") and isinstance(value, str):
+                out[name] = plugin_params(obj)  # written as the mapping it was given as
+                continue
+            out[name] = _to_tree(value.tolist() if isinstance(value, np.ndarray) else value, sub_tp)
+        return out
     return obj
 
 

@@ -74,7 +74,7 @@ def evaluate_variant(task: dict) -> dict:
     Returns ``variant_id``, ``status``, ``message``, ``wall_time_s``, ``run_dir``, ``worker``,
     ``params`` and ``metrics`` (path -> value or None).
     """
-    from .builder import BuildError
+    from .builders import BuildError
     from .runner import run_scenario
     from .scenario_io import ScenarioError, parse_scenario_text
 
@@ -107,7 +107,7 @@ def evaluate_variant(task: dict) -> dict:
 
 def _probe_worker(out_dir: str) -> dict:
     """Import the simulation stack once (warm-up) and report whether ``out_dir`` is writable."""
-    import magdrake.builder  # noqa: F401
+    import magdrake.builders  # noqa: F401
     import magdrake.runner  # noqa: F401
 
     probe = Path(out_dir) / f".probe-{socket.gethostname()}-{os.getpid()}"

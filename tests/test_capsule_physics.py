@@ -43,7 +43,7 @@ from scipy.constants import mu_0
 from scipy.integrate import solve_ivp
 from scipy.special import ellipk
 
-from magdrake.builder import build_simulation, set_initial_conditions
+from magdrake.builders import build_simulation, set_initial_conditions
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import parse_scenario_text
 
@@ -125,7 +125,8 @@ def _maxwell_on_axis_gradient(z, current, turns=MAXWELL_N, radius=MAXWELL_R):
 def _hover_scenario(current, duration):
     return _scenario(f"""
         name: maxwell_hover
-        simulation: {{duration: {duration}, time_step: 0.001, log_rate: 1000, gravity: [0, 0, {-G}]}}
+        simulation: {{duration: {duration}, log_rate: 1000, gravity: [0, 0, {-G}]}}
+        plant_config: {{time_step: 0.001}}
         robots:
         - {_capsule_yaml(axis=(0, 0, 1), extra=f"drag_linear: {HOVER_DRAG}")}
         actuators:
@@ -204,7 +205,8 @@ def _pendulum_scenario(amplitude_deg, duration, time_step=1e-3, log_rate=1000.0,
     k = FIELD_CONSTANT
     return _scenario(f"""
         name: pendulum
-        simulation: {{duration: {float(duration)!r}, time_step: {time_step}, log_rate: {log_rate}, gravity: [0, 0, 0]}}
+        simulation: {{duration: {float(duration)!r}, log_rate: {log_rate}, gravity: [0, 0, 0]}}
+        plant_config: {{time_step: {time_step}}}
         environment: {{anatomy: none}}
         robots:
         - {_capsule_yaml(rpy_deg=(0, 0, amplitude_deg))}
@@ -324,7 +326,8 @@ def test_dipole_dipole_force_and_torque_vs_magpylib(tmp_path):
 def _free_capsule_sim(tmp_path, rpy_deg, h):
     s = _scenario(f"""
         name: free_body
-        simulation: {{duration: 2.0, time_step: {h}, log_rate: 10, gravity: [0, 0, 0]}}
+        simulation: {{duration: 2.0, log_rate: 10, gravity: [0, 0, 0]}}
+        plant_config: {{time_step: {h}}}
         environment: {{anatomy: none}}
         robots:
         - {_capsule_yaml(rpy_deg=rpy_deg)}
@@ -421,7 +424,8 @@ ARM_MOMENT = 20.0  # A m^2
 def test_arm_magnet_reaction_conserves_momentum(tmp_path):
     s = _scenario(f"""
         name: arm_reaction
-        simulation: {{duration: 0.01, time_step: 0.002, gravity: [0, 0, {-G}]}}
+        simulation: {{duration: 0.01, gravity: [0, 0, {-G}]}}
+        plant_config: {{time_step: 0.002}}
         robots:
         - {_capsule_yaml(name="capsule", mass=0.0086, moment=0.13)}
         actuators:

@@ -171,7 +171,7 @@ def _indentation_offset(s, cap) -> float:
     d = sqrt(F h / (2 pi E R)), F the controller's preload. The other scenarios use d = 0."""
     if s.name != "case3_dual_arm_two_capsules":
         return 0.0
-    from magdrake.environment import load_environment_anatomy
+    from magdrake.builders.anatomy import load_environment_anatomy
 
     h = float(load_environment_anatomy(s.environment).params["wall_thickness"])
     F = float(s.controller.force_offset[2])

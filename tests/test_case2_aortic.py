@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from magdrake.actuators import make_current_source
+from magdrake.builders.field_sources import make_current_source
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import load_scenario, parse_scenario_text
 from magdrake.systems import rod as rcs
@@ -27,7 +27,8 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "magdrake" / "scenarios"
 # below, 13 nT; EKF on the tip magnet.
 ROD = """
 name: rod_tracking
-simulation: {{duration: {duration}, time_step: 0.005, control_rate: 200.0, log_rate: 100.0, gravity: [0, 0, 0]}}
+simulation: {{duration: {duration}, control_rate: 200.0, log_rate: 100.0, gravity: [0, 0, 0]}}
+plant_config: {{time_step: 0.005}}
 robots:
 - !ContinuumRobot
   name: cath
@@ -249,7 +250,7 @@ def test_estimator_recovers_the_rod_tip_magnet(tmp_path):
 
 
 def test_estimator_robot_must_exist(tmp_path):
-    from magdrake.builder import BuildError, build_simulation
+    from magdrake.builders import BuildError, build_simulation
 
     s = rod_scenario(0.1, "  close_loop: false\n")
     s.estimator.robot = "nope"
@@ -261,7 +262,7 @@ def _controller_inputs(sim, t_end):
     """(controller tip_state input, true tip state, estimate) at t_end in one context."""
     from pydrake.systems.analysis import Simulator
 
-    from magdrake.builder import set_initial_conditions
+    from magdrake.builders import set_initial_conditions
 
     simulator = Simulator(sim.diagram)
     root = simulator.get_mutable_context()
@@ -278,7 +279,7 @@ def _controller_inputs(sim, t_end):
 
 
 def test_closed_loop_controller_reads_the_estimate_never_the_truth(tmp_path):
-    from magdrake.builder import build_simulation
+    from magdrake.builders import build_simulation
 
     # A prior 4 mm off with a small std: the estimate stays visibly biased for a while.
     biased = "  close_loop: true\n  prior_position: [-0.02, 0.304, 0.97]\n  prior_position_std: 1.0e-4\n"
@@ -345,7 +346,7 @@ def test_case2_scenarios_load_with_plausible_coils(name):
 
 
 def test_three_coils_report_the_actuation_rank(tmp_path):
-    from magdrake.builder import build_simulation
+    from magdrake.builders import build_simulation
 
     sim = build_simulation(load_scenario(SCENARIOS / "case2_aortic_three_coils.yaml"), tmp_path)
     rank = [e for e in sim.events.events if e.kind == "actuation_rank"]
@@ -374,12 +375,12 @@ def test_field_authority_shortfall_on_an_arc():
     import magpylib as magpy
 
     from magdrake.models.electromagnet import Electromagnet
-    from magdrake.rod_builder import field_authority_shortfall
+    from magdrake.builders.rods import field_authority_shortfall
 
     R, EI, m = 0.035, 4.63e-5, 0.04
     path = _arch_path(R, 0.05)
 
-    from magdrake.actuators import CoilSetSource
+    from magdrake.builders.field_sources import CoilSetSource
 
     def Src(limit):
         coil = Electromagnet(center=np.array([0.0, 0.0, 0.3]), axis=np.array([0, 0, -1.0]), radius=0.05, turns=1000,
@@ -400,7 +401,7 @@ def test_eight_coil_layout_cannot_give_the_arch_its_field():
     |B| <= sum_j |B_j(I_max)| (triangle inequality) is below it all along the arch, whatever the
     currents (here over the whole centerline, descending aorta to root).  The six-coil ring's
     bound is several times that."""
-    from magdrake.rod_builder import centerline_to_target, geometry_anatomy
+    from magdrake.builders.rods import centerline_to_target, geometry_anatomy
 
     r = load_scenario(SCENARIOS / "case2_aortic_six_coils.yaml").robots[0]
     assert r.youngs_modulus == 160e6
@@ -470,7 +471,7 @@ def test_sheath_clamps_the_rod_at_the_introducer_exit(tmp_path):
     locked (straight in the guide) and every joint past it is free; inserting moves the boundary."""
     from pydrake.systems.analysis import Simulator
 
-    from magdrake.builder import build_simulation, set_initial_conditions
+    from magdrake.builders import build_simulation, set_initial_conditions
 
     s = load_scenario(SCENARIOS / "case2_aortic_six_coils.yaml", ["simulation.duration=0.6"])
     sim = build_simulation(s, tmp_path)

@@ -16,7 +16,8 @@ def magdrake(*args, cwd=None):
 SCENARIO = textwrap.dedent("""
     name: cli_test
     description: a capsule near a fixed magnet
-    simulation: {duration: 0.3, time_step: 0.001, gravity: [0, 0, 0]}
+    simulation: {duration: 0.3, gravity: [0, 0, 0]}
+    plant_config: {time_step: 0.001}
     robots:
     - !CapsuleRobot {name: cap, initial_pose: {rpy_deg: [0, 0, 20]}}
     actuators:

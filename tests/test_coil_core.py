@@ -111,7 +111,7 @@ def test_crossed_and_nested_bodies_overlap_and_side_by_side_do_not():
 
 def test_array_with_intersecting_coils_is_rejected():
     from magdrake import scenario as sc
-    from magdrake.actuators import make_current_source
+    from magdrake.builders.field_sources import make_current_source
 
     coil = dict(axis=[0, 0, 1.0], radius=0.05, turns=1000, length=0.1, core="ferrous", core_radius=0.03)
     arr = sc.ElectromagnetArray(name="em", coils=[sc.CoilConfig(name="a", center=[0, 0, 0], **coil),

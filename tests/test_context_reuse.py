@@ -17,11 +17,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from magdrake.actuators import CoilSetSource
-try:
-    from magdrake.builders import build_simulation, set_initial_conditions
-except ImportError:  # the single-module builder, before the builders package
-    from magdrake.builder import build_simulation, set_initial_conditions
+from magdrake.builders.field_sources import CoilSetSource
+from magdrake.builders import build_simulation, set_initial_conditions
 from magdrake.models.allocation import ElectromagnetAllocator
 from magdrake.models.electromagnet import Electromagnet
 from magdrake.runner import compute_metrics
@@ -29,7 +26,7 @@ from magdrake.scenario_io import load_scenario
 from magdrake.systems.csv_logger import CsvLogger
 from magdrake.systems.current_allocation import ElectromagnetAllocation
 from magdrake.systems.events import gather_events, leaf_systems
-from magdrake.systems.field_sources import ElectromagnetArray
+from magdrake.systems.field_sources import ElectromagnetDrive
 from magdrake.systems.sensor_array import MagneticSensorArray
 
 
@@ -53,7 +50,7 @@ def _source_diagram(tmp_path, command):
     src = _coils()
     b = DiagramBuilder()
     cmd = b.AddSystem(ConstantVectorSource(np.asarray(command, float)))
-    arr = b.AddSystem(ElectromagnetArray(src))
+    arr = b.AddSystem(ElectromagnetDrive(src))
     b.Connect(cmd.get_output_port(), arr.get_input_port())
     log = b.AddSystem(CsvLogger(tmp_path / "ts.csv", [("currents", [f"i{j}_A" for j in range(4)])], rate=100.0))
     b.Connect(arr.get_output_port(), log.get_input_port(0))

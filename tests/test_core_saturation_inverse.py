@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from magdrake.actuators import make_current_source
+from magdrake.builders.field_sources import make_current_source
 from magdrake.models.electromagnet import Electromagnet
 from magdrake.scenario_io import load_scenario
 

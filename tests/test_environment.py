@@ -41,8 +41,8 @@ needs_shared = pytest.mark.skipif(TP is None, reason="third-party meshes not fou
 
 
 def _scenario(env: str, robots: str = "", duration: float = 0.5, extra: str = ""):
-    text = (f"name: env_test\nsimulation: {{duration: {duration}, time_step: 0.002, workspace_radius: 1.0, "
-            f"log_rate: 50.0}}\nenvironment:\n" + "".join(f"  {line}\n" for line in env.strip().splitlines())
+    text = (f"name: env_test\nsimulation: {{duration: {duration}, workspace_radius: 1.0, "
+            f"log_rate: 50.0}}\nplant_config: {{time_step: 0.002}}\nenvironment:\n" + "".join(f"  {line}\n" for line in env.strip().splitlines())
             + ("robots:" + robots if robots else "") + extra)
     return parse_scenario_text(text, "test.yaml")
 
@@ -107,7 +107,7 @@ def test_soft_volume_without_interior_vertices_is_rejected_and_refine_fixes_it()
     msg = _errors(f"anatomy: {TP / 'stomach.msh'}\nmodel: soft\nscale: 0.022")
     assert "environment.anatomy" in msg and "no interior vertices" in msg and "refine_volume" in msg
     s = _scenario(f"anatomy: {TP / 'stomach.msh'}\nmodel: soft\nscale: 0.022\nrefine_volume: true")
-    from magdrake.environment import load_environment_anatomy
+    from magdrake.builders.anatomy import load_environment_anatomy
     from magdrake.models.anatomy.io import interior_vertex_mask
 
     a = load_environment_anatomy(s.environment)
@@ -164,7 +164,7 @@ def test_capsule_resting_in_soft_stomach_balances_its_weight(tmp_path):
 
 def test_free_anatomy_rests_on_its_table(tmp_path):
     """fixed: false: a 0.5 kg phantom (a free body) settles < 1 mm onto its table and stays at rest."""
-    from magdrake.builder import build_simulation, set_initial_conditions
+    from magdrake.builders import build_simulation, set_initial_conditions
     from pydrake.systems.analysis import Simulator
 
     s = _scenario("anatomy: vascular_phantom\nmodel: soft\nyoungs_modulus: 1.0e6\nfixed: false\nmass: 0.5\n"
@@ -187,7 +187,7 @@ def test_free_anatomy_rests_on_its_table(tmp_path):
 
 
 def test_sheath_locks_exactly_the_joints_behind_the_entry(tmp_path):
-    from magdrake.builder import build_simulation, set_initial_conditions
+    from magdrake.builders import build_simulation, set_initial_conditions
     from magdrake.models.anatomy.procedural import load_bundled_anatomy
     from pydrake.systems.analysis import Simulator
 
@@ -260,13 +260,13 @@ def test_cli_check_describes_the_anatomy(tmp_path, capsys):
 def test_contact_approximation_reaches_the_plant(tmp_path):
     from pydrake.multibody.plant import DiscreteContactApproximation
 
-    from magdrake.builder import build_simulation
+    from magdrake.builders import build_simulation
 
     s = _scenario("anatomy: floor", CAPSULE.format(pos=[0, 0, 0.01]), duration=0.1,
                   extra="")
-    s.simulation.contact_approximation = "lagged"
+    s.plant_config.discrete_contact_approximation = "lagged"
     sim = build_simulation(s, tmp_path)
     assert sim.plant.get_discrete_contact_approximation() == DiscreteContactApproximation.kLagged
     sim.logger.close()
-    with pytest.raises(ScenarioError, match="simulation.contact_approximation"):
-        parse_scenario_text("name: x\nsimulation: {contact_approximation: tamsi}\n", "x.yaml")
+    with pytest.raises(ScenarioError, match="plant_config.discrete_contact_approximation: must be one of"):
+        parse_scenario_text("name: x\nplant_config: {discrete_contact_approximation: tamsi}\n", "x.yaml")

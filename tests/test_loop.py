@@ -311,7 +311,7 @@ def test_loop_set_validates_once_and_rejects_bad_inputs():
 
 def _coil_sources():
     from magdrake import scenario as sc
-    from magdrake.actuators import make_current_source
+    from magdrake.builders.field_sources import make_current_source
 
     hm = sc.HelmholtzMaxwellCoils(name="hm", helmholtz_constants=[8.9e-4, 8.8e-4, 8.55e-4],
                                   maxwell_constants=[1.89e-3, 3.17e-3, 1.8e-2],

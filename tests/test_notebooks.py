@@ -7,10 +7,10 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SHORTEN = {"DURATION = 2.0": "DURATION = 0.5", "N_TRIALS = 60": "N_TRIALS = 10"}
+SHORTEN = {"DURATION = 2.0": "DURATION = 0.5", "DURATION = 1.0": "DURATION = 0.5", "N_TRIALS = 60": "N_TRIALS = 10"}
 
 
-@pytest.mark.parametrize("name", ["capsule_in_python", "catheter_in_python", "tracking_design"])
+@pytest.mark.parametrize("name", ["capsule_in_python", "catheter_in_python", "tracking_design", "custom_controller"])
 def test_notebook_runs(name, tmp_path):
     nb = nbformat.read(EXAMPLES / f"{name}.ipynb", as_version=4)
     for cell in nb.cells:

@@ -24,7 +24,8 @@ EI_CATHETER = 120e6 * math.pi / 64 * ((1.5e-3) ** 4 - (1.0e-3) ** 4)  # N m^2, T
 # A 100 mm catheter in ideal (uniform-field, linear-gradient) Helmholtz-Maxwell pairs, no gravity.
 BASE = """
 name: rod_test
-simulation: {{duration: {duration}, time_step: 0.002, control_rate: {rate}, log_rate: 50.0, gravity: [0, 0, 0]}}
+simulation: {{duration: {duration}, control_rate: {rate}, log_rate: 50.0, gravity: [0, 0, 0]}}
+plant_config: {{time_step: 0.002}}
 robots:
 - !ContinuumRobot
   name: cath
@@ -214,7 +215,7 @@ def test_keyboard_controls_in_a_real_meshcat():
 
 
 def test_keyboard_needs_a_meshcat(tmp_path):
-    from magdrake.builder import build_simulation
+    from magdrake.builders import build_simulation
 
     s = scenario("  kind: teleoperation\n  input: keyboard\n")
     with pytest.raises(ValueError, match="Meshcat"):
@@ -362,7 +363,7 @@ def _coil_scenario(coils):
 
 
 def test_lateral_control_reports_the_actuation_rank(tmp_path):
-    from magdrake.builder import build_simulation
+    from magdrake.builders import build_simulation
 
     three = build_simulation(_coil_scenario([EIGHT[i] for i in (4, 5, 6)]), tmp_path)
     rank = [e for e in three.events.events if e.kind == "actuation_rank"]
@@ -426,7 +427,7 @@ def test_arm_magnet_sets_the_field_at_the_tip(tmp_path):
 def test_targets_reached_and_when():
     from types import SimpleNamespace
 
-    from magdrake.rod_builder import RodSetup, RodWiring, rod_metrics
+    from magdrake.builders.rods import RodSetup, RodWiring, rod_metrics
 
     cols = ["time_s"] + [f"r.{c}" for c in ("tip_x_m", "tip_y_m", "tip_z_m", "tip_heading_x", "tip_heading_y",
                                              "tip_heading_z", "desired_heading_x", "desired_heading_y",
@@ -520,7 +521,7 @@ def test_centerline_path_to_a_target_runs_forward_from_the_entry():
     from pydrake.math import RigidTransform
 
     from magdrake.models.anatomy.procedural import load_bundled_anatomy
-    from magdrake.rod_builder import centerline_to_target
+    from magdrake.builders.rods import centerline_to_target
 
     a = load_bundled_anatomy("bronchial_tree")
     X = RigidTransform([0.1, 0.2, 0.3])

@@ -24,7 +24,8 @@ from magdrake.results_folder import (MAX_NAME_LENGTH, ResultsFolderError, defaul
 LONG = textwrap.dedent("""
     name: reliability_long
     description: a capsule near a fixed magnet, for 60 s
-    simulation: {duration: 60.0, time_step: 0.001, gravity: [0, 0, 0]}
+    simulation: {duration: 60.0, gravity: [0, 0, 0]}
+    plant_config: {time_step: 0.001}
     robots:
     - !CapsuleRobot {name: cap, initial_pose: {rpy_deg: [0, 0, 20]}}
     actuators:
@@ -36,7 +37,8 @@ LONG = textwrap.dedent("""
 FALLING = textwrap.dedent("""
     name: reliability_fall
     description: a capsule falls out of a small workspace
-    simulation: {duration: 1.0, time_step: 0.001, workspace_radius: 0.02}
+    simulation: {duration: 1.0, workspace_radius: 0.02}
+    plant_config: {time_step: 0.001}
     robots:
     - !CapsuleRobot {name: cap}
 """)

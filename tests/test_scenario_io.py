@@ -9,7 +9,8 @@ from magdrake.scenario_io import (ScenarioError, bundled_scenarios, load_scenari
 
 BASE = textwrap.dedent("""
     name: t
-    simulation: {duration: 0.2, time_step: 0.001}
+    simulation: {duration: 0.2}
+    plant_config: {time_step: 0.001}
     robots:
     - !CapsuleRobot {name: cap, mass: 0.005}
     actuators:
@@ -78,7 +79,9 @@ def test_overrides_apply_with_validation():
 def test_round_trip_of_resolved_scenario():
     s = parse_scenario_text(BASE, "f")
     again = parse_scenario_text(scenario_to_yaml(s), "resolved")
-    assert again == s
+    assert scenario_to_yaml(again) == scenario_to_yaml(s)  # Drake's config types have no __eq__
+    drake = ("simulator_config", "plant_config", "visualization")
+    assert dc.replace(again, **{k: None for k in drake}) == dc.replace(s, **{k: None for k in drake})
 
 
 def test_not_a_mapping_and_bad_yaml():
@@ -215,8 +218,14 @@ def test_strings_are_bounded_and_names_safe():
 
 
 @pytest.mark.parametrize("override, words", [
-    ("simulation.time_step=1e-9", "simulation.time_step: must be >= 1e-05 s, got 1e-09 (accepted range [1e-05, 0.05] s"),
-    ("simulation.time_step=0.5", "simulation.time_step: must be <= 0.05 s"),
+    ("plant_config.time_step=1e-9", "plant_config.time_step: must be >= 1e-05 s, got 1e-09 (accepted range [1e-05, 0.05] s"),
+    ("plant_config.time_step=0.5", "plant_config.time_step: must be <= 0.05 s"),
+    ("simulator_config.target_realtime_rate=-1", "simulator_config.target_realtime_rate: must be >= 0.0, got -1"),
+    ("simulator_config.target_realtime_rate=1e4", "simulator_config.target_realtime_rate: must be <= 1000.0, got 10000"),
+    ("simulator_config.start_time=1", "simulator_config.start_time: must be <= 0.0 s"),
+    ("visualization.publish_period=0", "visualization.publish_period: must be > 0.0 s"),
+    ("visualization.default_proximity_color.rgba=[1, 2, 0, 1]",
+     "visualization.default_proximity_color.rgba[1]: must be <= 1.0, got 2"),
     ("robots[0].mass=1e-12", "robots[0].mass: must be >= 1e-09 kg"),
     ("robots[0].diameter=1e-9", "robots[0].diameter: must be >= 0.0001 m"),
     ("robots[0].buoyancy=1e6", "robots[0].buoyancy: must be <= 1000.0 N"),
@@ -235,15 +244,17 @@ def test_absurd_but_typed_values_name_the_field_and_the_accepted_range(override,
 
 
 def test_step_log_and_rate_bounds():
-    assert "is 1e+09 steps; accepted at most 1e+07" in _err(BASE, ["simulation.duration=1e4", "simulation.time_step=1e-5"])
+    assert "is 1e+09 steps; accepted at most 1e+07" in _err(BASE, ["simulation.duration=1e4", "plant_config.time_step=1e-5"])
     assert "rows of timeseries.csv" in _err(BASE, ["simulation.duration=1e4", "simulation.log_rate=1e3"])
-    assert "simulation.control_rate: must be <= 1 / time_step (1000 Hz)" in _err(BASE, ["simulation.control_rate=2000"])
-    assert "simulation.duration: must be >= time_step" in _err(BASE, ["simulation.duration=1e-4"])
+    assert "simulation.control_rate: must be <= 1 / plant_config.time_step (1000 Hz)" in _err(
+        BASE, ["simulation.control_rate=2000"])
+    assert "simulation.duration: must be >= plant_config.time_step" in _err(BASE, ["simulation.duration=1e-4"])
 
 
 ROD = textwrap.dedent("""
     name: rod
-    simulation: {duration: 0.1, time_step: 0.002}
+    simulation: {duration: 0.1}
+    plant_config: {time_step: 0.002}
     robots:
     - !ContinuumRobot {name: cath, length: 0.3}
 """)
@@ -309,7 +320,8 @@ def test_unknown_names_at_load_time():
 # Every schema class with a non-empty list wherever a list holds dataclasses or numbers.
 FULL = textwrap.dedent("""
     name: full
-    simulation: {duration: 0.1, time_step: 0.001}
+    simulation: {duration: 0.1}
+    plant_config: {time_step: 0.001}
     robots:
     - !CapsuleRobot {name: cap}
     - !ContinuumRobot {name: rod, magnets: [{arc_length: 0.1, name: m1}], entry_pose: {position: [0.5, 0, 0]}}
@@ -332,9 +344,9 @@ FULL = textwrap.dedent("""
 def _numeric_leaves(obj, path=""):
     """(override path, expected error path) of the first number of every numeric field."""
     out = []
-    for f in dc.fields(obj):
-        value = getattr(obj, f.name)
-        p = f"{path}.{f.name}" if path else f.name
+    for name in sio.record_hints(type(obj)):  # dataclasses and Drake's embedded configs
+        value = getattr(obj, name)
+        p = f"{path}.{name}" if path else name
         if isinstance(value, bool):
             continue
         if isinstance(value, (int, float)):
@@ -348,7 +360,7 @@ def _numeric_leaves(obj, path=""):
                 q, value = f"{q}[0]", value[0]
             if isinstance(value, (int, float)):
                 out.append((q, q))
-        elif dc.is_dataclass(value):
+        elif sio.is_record(type(value)):
             out += _numeric_leaves(value, p)
     return out
 
@@ -395,11 +407,11 @@ def _schema_classes(cls=sc.Scenario, seen=None):
         return seen
     seen[cls] = True
     hints = sio.record_hints(cls)
-    for f in dc.fields(cls):
-        stack = [hints[f.name]]
+    for name in hints:
+        stack = [hints[name]]
         while stack:
             tp = stack.pop()
-            if dc.is_dataclass(tp):
+            if sio.is_record(tp):
                 _schema_classes(tp, seen)
             stack += list(typing.get_args(tp))
     return seen
@@ -408,20 +420,20 @@ def _schema_classes(cls=sc.Scenario, seen=None):
 def test_schema_every_number_has_a_documented_range_and_every_list_a_bound():
     missing = []
     for cls in _schema_classes():
-        hints = sio.record_hints(cls)
-        for f in dc.fields(cls):
-            tp, m = hints[f.name], f.metadata
+        hints, metas = sio.record_hints(cls), sio.record_metas(cls)
+        for name in hints:
+            tp, m = hints[name], metas[name]
             text = str(tp)
             numeric = tp in (int, float) or ("float" in text or "int" in text) and "List" in text or "list[" in text
             if tp is bool:
                 continue
             if numeric and "str" not in text:
                 if not ({"min", "gt"} & set(m) and {"max", "lt"} & set(m)):
-                    missing.append(f"{cls.__name__}.{f.name}: no lower or upper bound")
+                    missing.append(f"{cls.__name__}.{name}: no lower or upper bound")
                 elif not m.get("why"):
-                    missing.append(f"{cls.__name__}.{f.name}: range without a reason ('why')")
+                    missing.append(f"{cls.__name__}.{name}: range without a reason ('why')")
             if typing.get_origin(tp) in (list, typing.List) and "length" not in m and "max_items" not in m:
-                missing.append(f"{cls.__name__}.{f.name}: a list without max_items")
+                missing.append(f"{cls.__name__}.{name}: a list without max_items")
     assert not missing, "\n".join(missing)
 
 
@@ -443,7 +455,7 @@ def test_bundled_studies_stay_within_the_accepted_ranges():
 
 
 # ---------------------------------------------------------------------------------------------
-# check builds the diagram (magdrake.builder.check_build; 'magdrake check' in-process)
+# check builds the diagram (magdrake.builders.check_build; 'magdrake check' in-process)
 # ---------------------------------------------------------------------------------------------
 def _check(capsys, *argv):
     from magdrake.cli import main
@@ -465,7 +477,7 @@ def test_check_builds_without_writing_files(tmp_path, capsys, monkeypatch):
 
 
 def test_check_turns_build_failures_into_exit_2_naming_the_field(tmp_path, capsys):
-    from magdrake.builder import BuildError, check_build
+    from magdrake.builders import BuildError, check_build
 
     s = parse_scenario_text(BASE, "f")
     s.actuators[0].position = [0.0, 0.0, 0.0]  # what the load-time check rejects: the build catches it too
@@ -506,3 +518,108 @@ def test_check_of_cheap_bundled_scenarios(capsys):
 def test_check_of_every_bundled_scenario(name, capsys):
     code, out, err = _check(capsys, name)
     assert code == 0, err
+
+
+# ---------------------------------------------------------------------------------------------
+# Drake's config types in the scenario: simulator_config, plant_config, visualization
+# ---------------------------------------------------------------------------------------------
+OLD_FIELDS = [
+    ("time_step: 0.002", "simulation.time_step moved to plant_config.time_step",
+     "plant_config: {time_step: 0.002}"),
+    ("contact_approximation: lagged",
+     "simulation.contact_approximation moved to plant_config.discrete_contact_approximation",
+     "plant_config: {discrete_contact_approximation: lagged}"),
+    ("realtime_rate: 1.0", "simulation.realtime_rate moved to simulator_config.target_realtime_rate",
+     "simulator_config: {target_realtime_rate: 1.0}"),
+]
+
+
+@pytest.mark.parametrize("old, moved, hint", OLD_FIELDS)
+def test_an_old_scenario_names_the_old_field_the_file_and_the_new_field(old, moved, hint, tmp_path, capsys):
+    text = BASE.replace("simulation: {duration: 0.2}", f"simulation: {{duration: 0.2, {old}}}")
+    msg = _err(text)
+    assert msg.startswith("file.yaml: " + moved) and hint in msg, msg
+    # the same as a --set override, and through the command line: exit 2, one line
+    msg = _err(BASE, [f"simulation.{old.replace(': ', '=')}"])
+    assert moved in msg and hint in msg, msg
+    path = tmp_path / "old.yaml"
+    path.write_text(text)
+    code, out, err = _check(capsys, str(path))
+    assert code == 2 and f"{path}: {moved}" in err and err.count("\n") == 1, err
+
+
+def test_all_old_fields_are_reported_at_once():
+    text = BASE.replace("simulation: {duration: 0.2}",
+                        "simulation: {duration: 0.2, time_step: 0.001, realtime_rate: 0, contact_approximation: sap}")
+    msg = _err(text)
+    assert "3 problems" in msg and all(moved in msg for _, moved, _ in OLD_FIELDS), msg
+
+
+def test_drake_configs_load_typed_with_magdrake_defaults():
+    from pydrake.multibody.plant import MultibodyPlantConfig
+    from pydrake.systems.analysis import SimulatorConfig
+    from pydrake.visualization import VisualizationConfig
+
+    s = parse_scenario_text("name: d\nrobots: [!CapsuleRobot {name: c}]\n", "d.yaml")
+    assert isinstance(s.plant_config, MultibodyPlantConfig) and isinstance(s.simulator_config, SimulatorConfig)
+    assert isinstance(s.visualization, VisualizationConfig)
+    # magdrake's defaults: 1 ms and SAP (Drake's default approximation is 'lagged'), as fast as possible
+    assert (s.plant_config.time_step, s.plant_config.discrete_contact_approximation) == (1e-3, "sap")
+    assert s.simulator_config.target_realtime_rate == 0.0
+    assert s.visualization.publish_period == pytest.approx(1 / 30) and not s.visualization.publish_proximity
+    s = parse_scenario_text(BASE, "f", ["plant_config.discrete_contact_approximation=lagged",
+                                        "simulator_config.target_realtime_rate=1",
+                                        "visualization.default_proximity_color.rgba=[0, 0, 1, 0.5]"])
+    assert s.plant_config.discrete_contact_approximation == "lagged" and s.plant_config.time_step == 1e-3
+    assert s.simulator_config.target_realtime_rate == 1.0
+    assert list(s.visualization.default_proximity_color.rgba) == [0, 0, 1, 0.5]
+    text = scenario_to_yaml(s)  # the resolved scenario has every Drake field and loads unchanged
+    assert "plant_config:" in text and "target_realtime_rate: 1.0" in text and "rgba: [0.0, 0.0, 1.0, 0.5]" in text
+    assert scenario_to_yaml(parse_scenario_text(text, "resolved.yaml")) == text
+
+
+@pytest.mark.parametrize("override, words", [
+    ("plant_config.time_stepp=0.001",
+     "plant_config.time_stepp: unknown field (did you mean 'time_step'?); MultibodyPlantConfig has fields time_step,"),
+    ("simulator_config.target_realtime=1",
+     "simulator_config.target_realtime: unknown field (did you mean 'target_realtime_rate'?); SimulatorConfig has"),
+    ("visualization.publish_periode=0.1", "visualization.publish_periode: unknown field (did you mean 'publish_period'?)"),
+    ("plant_config.time_step=fast", "plant_config.time_step: expected a number, got str 'fast'"),
+    ("plant_config.use_sampled_output_ports=3", "plant_config.use_sampled_output_ports: expected true or false, got int 3"),
+    ("simulator_config.target_realtime_rate=[1]", "simulator_config.target_realtime_rate: expected a number, got a list"),
+    ("visualization.default_proximity_color=[1, 0, 0, 1]",
+     "visualization.default_proximity_color: expected a mapping (Rgba), got a list of 4 items"),
+    ("visualization.default_proximity_color.rgba=[1, 0, 0]",
+     "visualization.default_proximity_color.rgba: expected 4 values, got 3"),
+    ("plant_config=0.001", "plant_config: expected a mapping (MultibodyPlantConfig), got float 0.001"),
+    ("plant_config.time_step=0", "plant_config.time_step: must be > 0.0 s, got 0 (accepted range [1e-05, 0.05] s"),
+    ("plant_config.time_step=.nan", "plant_config.time_step: must be a finite number, got nan"),
+    ("plant_config.discrete_contact_approximation=tamsi",
+     "plant_config.discrete_contact_approximation: must be one of ['sap', 'lagged', 'similar'], got 'tamsi' "
+     "(Drake also accepts 'tamsi', but the continuum robot's implicit joint stiffness needs a SAP-based"),
+    ("plant_config.discrete_contact_approximation=sapp", "plant_config.discrete_contact_approximation: must be one of"),
+    ("plant_config.contact_model=soft", "plant_config.contact_model: must be one of ['point', 'hydroelastic',"),
+    ("simulator_config.integration_scheme=rk4", "simulator_config.integration_scheme: must be one of"),
+    ("visualization.lcm_bus=other", "visualization.lcm_bus: must be one of ['default'], got 'other' (magdrake"),
+])
+def test_drake_config_errors_name_the_dotted_path(override, words):
+    msg = _err(BASE, [override])
+    assert msg.startswith("file.yaml: ") and words in msg, msg
+
+
+def test_drake_configs_reach_the_plant_and_the_simulator(tmp_path):
+    from pydrake.multibody.plant import ContactModel, DiscreteContactApproximation
+
+    from magdrake.builders import build_simulation
+    from magdrake.runner import run_scenario
+
+    s = parse_scenario_text(BASE, "f", ["plant_config.time_step=0.002",
+                                        "plant_config.discrete_contact_approximation=similar",
+                                        "plant_config.contact_model=point"])
+    sim = build_simulation(s, None)
+    assert sim.plant.time_step() == 0.002
+    assert sim.plant.get_discrete_contact_approximation() == DiscreteContactApproximation.kSimilar
+    assert sim.plant.get_contact_model() == ContactModel.kPoint
+    s = parse_scenario_text(BASE, "f", ["simulation.duration=0.05", "simulator_config.target_realtime_rate=1"])
+    m = run_scenario(s, tmp_path / "paced")
+    assert m["status"] == "ok" and m["realtime_factor"] <= 1.2, m

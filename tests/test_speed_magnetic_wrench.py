@@ -73,7 +73,7 @@ def test_scalar_dipole_rejects_a_point_at_the_source_and_non_finite_input():
 
 
 def _coils():
-    from magdrake.actuators import CoilSetSource
+    from magdrake.builders.field_sources import CoilSetSource
     from magdrake.models.coil_pairs import HelmholtzPair, MaxwellPair
 
     c = np.zeros(3)

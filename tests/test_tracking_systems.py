@@ -21,7 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 from scipy.spatial.transform import Rotation
 
-from magdrake.actuators import CoilSetSource
+from magdrake.builders.field_sources import CoilSetSource
 from magdrake.analysis.crlb import magnet_crlb
 from magdrake.models.electromagnet import Electromagnet
 from magdrake.models.tracking import SensorArray, dipole_prior, grid_positions

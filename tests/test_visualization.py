@@ -77,7 +77,7 @@ def test_torus_mesh_rejects_bad_arguments():
 
 
 def test_coil_loops_at_helmholtz_and_maxwell_spacings():
-    from magdrake.actuators import CoilSetSource
+    from magdrake.builders.field_sources import CoilSetSource
 
     c = np.array([0.0, 0.0, 0.05])
     R = 0.2
@@ -173,7 +173,7 @@ class _RecordingMeshcat:
 def test_force_and_torque_arrows_follow_the_wrench(tmp_path, meshcat):
     from pydrake.systems.analysis import Simulator
 
-    from magdrake.builder import build_simulation, set_initial_conditions
+    from magdrake.builders import build_simulation, set_initial_conditions
 
     s = load_scenario("case3_dual_arm", ["simulation.duration=0.3"])
     sim = build_simulation(s, tmp_path, meshcat=meshcat)
@@ -209,7 +209,7 @@ def test_coils_and_field_grid_drawn(tmp_path, meshcat, monkeypatch):
     """validation II: 3 Helmholtz + 3 Maxwell pairs = 12 loops; a field grid fed by the coil currents."""
     from pydrake.systems.analysis import Simulator
 
-    from magdrake.builder import build_simulation, set_initial_conditions
+    from magdrake.builders import build_simulation, set_initial_conditions
 
     grid = FieldGrid(center=(0, 0, 0), size=(0.04, 0.04, 0.0), counts=(2, 2, 1), period=0.05)
     original = viz.add_visualization

@@ -174,6 +174,7 @@ def summary_rows(run: RunData) -> list[tuple[str, str]]:
     """(field, value) rows of the scenario/run summary table."""
     m, s = run.metrics, run.scenario
     sim = s.get("simulation", {}) if isinstance(s.get("simulation"), dict) else {}
+    plant = s.get("plant_config") if isinstance(s.get("plant_config"), dict) else sim  # older runs: simulation.time_step
     rows = [("scenario", run.name), ("description", s.get("description", "")),
             ("status", run.status), ("message", m.get("message", "") or "-"),
             ("simulated time", f"{fmt_value(m.get('sim_time_s'))} s"
@@ -181,7 +182,7 @@ def summary_rows(run: RunData) -> list[tuple[str, str]]:
             ("wall time", f"{fmt_value(m.get('wall_time_s'))} s"),
             ("real-time factor", fmt_value(m.get("realtime_factor"))),
             ("time step / control / log rate",
-             f"{fmt_value(sim.get('time_step'))} s / {fmt_value(sim.get('control_rate'))} Hz / "
+             f"{fmt_value(plant.get('time_step'))} s / {fmt_value(sim.get('control_rate'))} Hz / "
              f"{fmt_value(sim.get('log_rate'))} Hz"),
             ("logged samples", f"{len(run.timeseries)} rows x {len(run.columns)} columns")]
     env = s.get("environment")

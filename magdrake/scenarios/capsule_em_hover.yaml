@@ -11,7 +11,8 @@
 # these and more than their iron could give.
 name: capsule_em_hover
 description: capsule levitated at a point by eight cored electromagnets (bounded current allocation, eqs. 9, 27)
-simulation: {duration: 1.0, time_step: 0.001, gravity: [0, 0, -9.81]}
+simulation: {duration: 1.0, gravity: [0, 0, -9.81]}
+plant_config: {time_step: 0.001}
 robots:
 - !CapsuleRobot {name: capsule, mass: 0.003, magnet_moment: 0.1, initial_pose: {position: [0, 0, 0]}, drag_linear: 0.05, angular_drag: 1.0e-6}
 actuators:

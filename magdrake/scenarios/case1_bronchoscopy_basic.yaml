@@ -21,9 +21,9 @@ name: case1_bronchoscopy_basic
 description: "bronchoscope, 12 G arm-held magnet, tip 0.03 A m^2: teleoperated replay at four targets (paper case I, basic)"
 simulation:
   duration: 24.0
-  time_step: 0.002
   control_rate: 33.0
   log_rate: 33.0
+plant_config: {time_step: 0.002}
 environment:
   anatomy: bronchial_tree  # bundled airway tree, trachea entry at the origin, +z cranial
   model: rigid             # rigid wall surface, the scope compliant (its Young's modulus): "Bronchi (rigid)"

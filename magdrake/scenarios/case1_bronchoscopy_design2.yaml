@@ -21,9 +21,9 @@ name: case1_bronchoscopy_design2
 description: "bronchoscope, 24 G arm-held magnet (700 A m^2), tip 0.05 A m^2: teleoperated replay (paper case I, design 2)"
 simulation:
   duration: 24.0
-  time_step: 0.002
   control_rate: 33.0
   log_rate: 33.0
+plant_config: {time_step: 0.002}
 environment:
   anatomy: bronchial_tree  # bundled airway tree, trachea entry at the origin, +z cranial
   model: rigid             # rigid wall surface, the scope compliant (its Young's modulus): "Bronchi (rigid)"

@@ -34,10 +34,10 @@ name: case2_aortic_three_coils
 description: "catheter through the aortic arch, three cored coils: orientation PID only (lateral control infeasible), EKF tracking closing the loop (paper case II, initial)"
 simulation:
   duration: 4.5
-  time_step: 0.005
   control_rate: 200.0
   log_rate: 100.0
   gravity: [0, 0, -0.357]
+plant_config: {time_step: 0.005}
 environment:
   anatomy: aortic_arch
   model: soft

@@ -28,10 +28,10 @@ name: case3_dual_arm
 description: capsule held on the stomach wall and steered along a square by two arm-held magnets (paper case III)
 simulation:
   duration: 32.0
-  time_step: 0.002
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
+plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft

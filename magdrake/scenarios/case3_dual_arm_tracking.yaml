@@ -34,10 +34,10 @@ name: case3_dual_arm_tracking
 description: case3_dual_arm with the capsule pose tracked by a 5x5 sensor array and an EKF closing the loop
 simulation:
   duration: 32.0
-  time_step: 0.002
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
+plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft

@@ -42,10 +42,10 @@ name: case3_dual_arm_two_capsules
 description: two capsules on their own squares on the stomach wall, each steered by one of two arm-held magnets (paper case III)
 simulation:
   duration: 22.0
-  time_step: 0.002
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
+plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft

@@ -27,10 +27,10 @@ name: case3_single_arm
 description: "capsule on a square on the stomach wall steered by one arm-held magnet; singular arm poses (paper case III)"
 simulation:
   duration: 32.0
-  time_step: 0.002
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
+plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft

@@ -5,8 +5,8 @@ name: demo_capsule_helmholtz
 description: capsule on a floor turning to the field of an x Helmholtz pair (open loop, 2 s)
 simulation:
   duration: 2.0
-  time_step: 0.001
   log_rate: 100.0
+plant_config: {time_step: 0.001}
 environment:
   anatomy: floor
   friction: 0.4

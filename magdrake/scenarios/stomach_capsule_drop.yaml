@@ -9,10 +9,10 @@ name: stomach_capsule_drop
 description: capsule dropped onto the soft stomach's greater curvature at the antrum, resting force balance
 simulation:
   duration: 1.5
-  time_step: 0.002
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.5
+plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft

@@ -6,7 +6,8 @@
 # innovation grows and a "tracking" NIS event is raised, then the estimate converges again.
 name: tracking_alone_stomach
 description: "tracking only: a capsule falls and slides in the soft stomach, a sensor grid and an EKF follow it"
-simulation: {duration: 1.5, time_step: 0.002, workspace_radius: 0.5, log_rate: 100.0}
+simulation: {duration: 1.5, workspace_radius: 0.5, log_rate: 100.0}
+plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft

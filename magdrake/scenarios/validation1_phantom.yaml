@@ -21,9 +21,9 @@ name: validation1_phantom
 description: "catheter in the planar phantom, UR5-held 17.5 A m^2 magnet, 29 G open-loop field, zero force (paper validation I)"
 simulation:
   duration: 40.0
-  time_step: 0.002
   control_rate: 20.0
   log_rate: 40.0
+plant_config: {time_step: 0.002}
 environment:
   anatomy: vascular_phantom   # the milled plate, at the origin
   model: rigid

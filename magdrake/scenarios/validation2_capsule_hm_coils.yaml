@@ -7,10 +7,10 @@ name: validation2_capsule_hm_coils
 description: capsule rolling along a square wave under Helmholtz-Maxwell coils (paper validation II)
 simulation:
   duration: 30.0
-  time_step: 0.001
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
+plant_config: {time_step: 0.001}
 environment:
   anatomy: floor
   friction: 0.4

@@ -1,20 +1,20 @@
 """Current-driven field sources as Drake systems: the coil currents actually applied.
 
-``ElectromagnetArray`` and ``HelmholtzMaxwellCoils`` take the commanded coil currents and output
+``ElectromagnetDrive`` and ``HelmholtzMaxwellDrive`` take the commanded coil currents and output
 the currents the amplifiers deliver: each clipped to its coil's limit, with the clipping
 reported as a "saturation" event (at most one per whole second of simulated time; the
 allocation systems already respect the limits, an open-loop or user-supplied command may not).
 The events are Context state (:mod:`magdrake.systems.events`): a per-step unrestricted update
 checks the command the plant step uses; evaluating the output port never adds one.  Their ``source`` attribute is the field model
-(``actuators.CoilSetSource``) that ``MagneticWrench`` and the sensor arrays evaluate with these
+(``models.coil_set.CoilSetSource``) that ``MagneticWrench`` and the sensor arrays evaluate with these
 currents.  Permanent magnets need no system: they are bound to plant bodies (arm flanges) or the
 world in ``MagneticWrench`` directly.
 
 Ports
 -----
-``ElectromagnetArray``: input ``currents`` (n, A); output ``currents`` (n, A).
-``HelmholtzMaxwellCoils``: inputs ``helmholtz_currents`` (3, A: x, y, z pairs) and
-``maxwell_currents`` (3, A); output ``currents`` (6, A: [hx, hy, hz, mx, my, mz]).
+``ElectromagnetDrive``: input ``currents`` (n, A); output ``currents`` (n, A).
+``HelmholtzMaxwellDrive``: the same with 6 currents (A: [hx, hy, hz, mx, my, mz], the Helmholtz
+then the Maxwell pairs along x, y, z).
 """
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ class _CurrentLimitedSource(LeafSystem):
         return np.minimum(np.maximum(u, self._neg_limits), self._limits)
 
 
-class ElectromagnetArray(_CurrentLimitedSource):
+class ElectromagnetDrive(_CurrentLimitedSource):
     def __init__(self, source, events: bool = True):
         n = source.n_inputs
         super().__init__(source, events)
@@ -65,14 +65,10 @@ class ElectromagnetArray(_CurrentLimitedSource):
         return np.asarray(self._in.Eval(context), float)
 
 
-class HelmholtzMaxwellCoils(_CurrentLimitedSource):
-    def __init__(self, source, events: bool = True):
-        super().__init__(source, events)
-        if source.n_inputs != 6:
-            raise ValueError(f"HelmholtzMaxwellCoils needs a 6-input source, got {source.n_inputs}")
-        self._h = self.DeclareVectorInputPort("helmholtz_currents", 3)
-        self._m = self.DeclareVectorInputPort("maxwell_currents", 3)
-        self.DeclareVectorOutputPort("currents", 6, lambda c, o: o.SetFromVector(self._limit(c, self._command(c))))
+class HelmholtzMaxwellDrive(ElectromagnetDrive):
+    """The drive of a Helmholtz-Maxwell coil system: six currents [hx, hy, hz, mx, my, mz] (A)."""
 
-    def _command(self, context):
-        return np.concatenate([self._h.Eval(context), self._m.Eval(context)])
+    def __init__(self, source, events: bool = True):
+        if source.n_inputs != 6:
+            raise ValueError(f"HelmholtzMaxwellDrive needs a 6-input source, got {source.n_inputs}")
+        super().__init__(source, events)

@@ -170,12 +170,14 @@ class _Out(_Immutable):
     covariance: np.ndarray   # (36,) sensor tangent covariance
     nis: np.ndarray          # (2,)
     quaternion: np.ndarray   # (4,) robot R_WB
-    exceed_run: int = 0
+    exceed_run: int = 0      # consecutive samples with NIS above threshold
+    stale_run: int = 0       # consecutive samples that used no reading (the stall event)
 
 
-def _robot_out(mounting: Mounting, p_S, q_S, C6, nis, dof, run) -> _Out:
+def _robot_out(mounting: Mounting, p_S, q_S, C6, nis, dof, run, stale=0) -> _Out:
     p, h, q = mounting.robot_pose(p_S, q_S)
-    return _Out(np.concatenate([p, h]), np.asarray(C6, float).reshape(-1), np.array([nis, float(dof)]), q, run)
+    return _Out(np.concatenate([p, h]), np.asarray(C6, float).reshape(-1), np.array([nis, float(dof)]), q, run,
+                stale)
 
 
 class _SensorPoseBase(_EstimatorBase):
@@ -213,7 +215,7 @@ class SensorPoseEkfEstimator(_SensorPoseBase):
         e = self._ekf
         self._declare_sensor_outputs(_EkfState(e.x.copy(), e.P.copy(), e.t, self._outputs(e.x, e.P, np.nan, 0)))
 
-    def _outputs(self, x, P, nis, dof, run=0) -> _Out:
+    def _outputs(self, x, P, nis, dof, run=0, stale=0) -> _Out:
         from ..models.tracking.measurement import quaternion_rate_matrix
 
         # tangent covariance: dq = 1/2 C_s(q) dtheta  =>  dtheta = 2 C_s^T dq (C_s^T C_s = I3)
@@ -223,7 +225,7 @@ class SensorPoseEkfEstimator(_SensorPoseBase):
         T[3:, 3:] = 2.0 * C.T
         idx = [0, 1, 2, 6, 7, 8, 9]
         C6 = T @ P[np.ix_(idx, idx)] @ T.T
-        return _robot_out(self._mounting, x[:3], x[6:], C6, nis, dof, run)
+        return _robot_out(self._mounting, x[:3], x[6:], C6, nis, dof, run, stale)
 
     def _update(self, context, state):
         ekf_update(self, context, state)
@@ -265,11 +267,13 @@ class SensorPoseLmEstimator(_SensorPoseBase):
 
     def _update(self, context, state):
         s, t, res = self._lm_solve(context, 6)  # 6-DoF pose: at least 6 usable rows
+        events = self._event_writer(context, state)
         if res is None:  # hold the last estimate
-            out = _Out(s.out.poses, s.out.covariance, np.array([np.nan, 0.0]), s.out.quaternion, 0)
+            stale = self._stall_event(t, 0, s.out.stale_run, events)  # no update was made
+            out = _Out(s.out.poses, s.out.covariance, np.array([np.nan, 0.0]), s.out.quaternion, 0, stale)
             state.get_mutable_abstract_state(self._state).set_value(_LmState(s.last, s.k + 1, out))
             return
-        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run,
-                              self._event_writer(context, state))
-        out = _robot_out(self._mounting, res.position, res.orientation, res.covariance, res.nis, res.dof, run)
+        run = self._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run, events)
+        stale = self._stall_event(t, int(res.dof), s.out.stale_run, events)
+        out = _robot_out(self._mounting, res.position, res.orientation, res.covariance, res.nis, res.dof, run, stale)
         state.get_mutable_abstract_state(self._state).set_value(_LmState(res, s.k + 1, out))

@@ -1,4 +1,4 @@
-"""``TrajectorySource``: desired pose of one robot over time (wraps ``models.trajectory``).
+"""``DesiredPoseSource``: desired pose of one robot over time (wraps ``models.trajectory``).
 
 Ports
 -----
@@ -26,7 +26,7 @@ class ConstantPose:
         return self.position, np.zeros(3), self.heading
 
 
-class TrajectorySource(LeafSystem):
+class DesiredPoseSource(LeafSystem):
     def __init__(self, trajectory: PathTrajectory | ConstantPose):
         super().__init__()
         self.trajectory = trajectory

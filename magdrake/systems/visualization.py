@@ -146,6 +146,9 @@ class VisualizationOptions:
     replay: record for :meth:`MeshcatVisualization.save_replay` (None: scenario.outputs.replay).
     replay_fps: recording frame rate.  camera: "scene" (frame actuators and path), "workspace"
       (frame the path) or None (Meshcat's default view).
+    illustration / illustration_color, proximity_color / proximity_alpha, alpha_sliders,
+      delete_on_initialization_event: the ``MeshcatVisualizerParams`` of the geometry.
+    :meth:`from_config` maps the scenario's ``visualization`` (Drake's ``VisualizationConfig``).
     """
 
     publish_period: float = 1.0 / 30.0
@@ -163,6 +166,31 @@ class VisualizationOptions:
     replay: Optional[bool] = None
     replay_fps: float = 30.0
     camera: Optional[str] = "scene"
+    illustration: bool = True
+    illustration_color: Rgba = field(default_factory=lambda: Rgba(0.9, 0.9, 0.9, 1.0))
+    proximity_color: Rgba = field(default_factory=lambda: Rgba(0.8, 0.5, 0.2, 0.4))
+    proximity_alpha: float = 0.5
+    alpha_sliders: bool = False
+    delete_on_initialization_event: bool = True
+
+    @classmethod
+    def from_config(cls, config, **overrides) -> "VisualizationOptions":
+        """Options from Drake's ``VisualizationConfig`` (the scenario's ``visualization``), mapped as
+        Drake's ``ApplyVisualizationConfig`` maps it onto ``MeshcatVisualizerParams``: publish_period,
+        publish_illustration / default_illustration_color, publish_proximity / default_proximity_color
+        / initial_proximity_alpha, publish_contacts, enable_alpha_sliders,
+        delete_on_initialization_event.  (``ApplyVisualizationConfig`` itself is not used: it also
+        adds LCM publishers, and its contact arrows have Drake's 1 N per metre scale, too small for
+        gram-scale robots.)  ``lcm_bus``, ``publish_inertia`` and ``enable_meshcat_creation`` are
+        not used."""
+        values = dict(publish_period=float(config.publish_period), illustration=bool(config.publish_illustration),
+                      illustration_color=config.default_illustration_color,
+                      proximity=bool(config.publish_proximity), proximity_color=config.default_proximity_color,
+                      proximity_alpha=float(config.initial_proximity_alpha),
+                      contact_forces=bool(config.publish_contacts), alpha_sliders=bool(config.enable_alpha_sliders),
+                      delete_on_initialization_event=bool(config.delete_on_initialization_event))
+        values.update(overrides)
+        return cls(**values)
 
     def __post_init__(self):
         for name in ("publish_period", "trail_period", "readout_period", "replay_fps", "arrow_clip"):
@@ -686,10 +714,39 @@ def _readout_specs(magnets, trajectories, robot_bodies, events, duration, f_ref,
     return specs[:16]
 
 
+@dataclass
+class VisualizationPorts:
+    """Where the view reads its signals: output ports in the diagram being built.
+
+    ``body_poses`` (the plant's), ``query_object`` (the scene graph's), ``contact_results`` (the
+    plant's), ``magnet`` (``magnet_force``/``magnet_torque``/``magnet_field`` -> port, 3 per
+    magnet) and ``commands`` (current-driven source name -> its applied currents, A).  A station
+    exports all of them (``builders.station``); :meth:`of_plant` finds them in a flat diagram."""
+
+    body_poses: object
+    query_object: object
+    contact_results: object
+    magnet: dict = field(default_factory=dict)
+    commands: dict = field(default_factory=dict)
+
+    @classmethod
+    def of_plant(cls, plant, scene_graph, wrench=None) -> "VisualizationPorts":
+        magnet = ({g: wrench.GetOutputPort(g) for g in ("magnet_force", "magnet_torque", "magnet_field")}
+                  if wrench is not None else {})
+        return cls(plant.get_body_poses_output_port(), scene_graph.get_query_output_port(),
+                   plant.get_contact_results_output_port(), magnet)
+
+
 def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wrench=None, bindings=None,
                       trajectories=None, robots=None, out_dir=None, events=None, sensors=None, estimates=None,
-                      options: VisualizationOptions | None = None) -> MeshcatVisualization:
+                      options: VisualizationOptions | None = None,
+                      ports: VisualizationPorts | None = None) -> MeshcatVisualization:
     """Add the Meshcat view of a magdrake diagram to ``builder`` (after all other connections).
+
+    ``plant`` and ``scene_graph`` may sit inside a sub-diagram (a station): ``ports`` then says
+    where their outputs are exported; without it they are read from the plant, the scene graph
+    and the wrench in ``builder`` itself.  ``magnets`` and ``bindings`` are read from ``wrench``
+    (the system object; its ports are not used when ``ports`` is given).
 
     ``wrench``: the ``MagneticWrench`` system (force/torque/field arrows and read-outs);
     ``bindings``: its ``SourceBinding`` list (coils drawn, field grid); ``trajectories``: robot name
@@ -699,7 +756,11 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with
     the builder (the replay path is chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
     """
-    opt = dataclasses.replace(options) if options is not None else VisualizationOptions()
+    config = getattr(scenario, "visualization", None)
+    if options is not None:
+        opt = dataclasses.replace(options)
+    else:
+        opt = VisualizationOptions.from_config(config) if config is not None else VisualizationOptions()
     outputs = getattr(scenario, "outputs", None)
     if opt.replay is None:
         opt.replay = bool(getattr(outputs, "replay", False))
@@ -717,12 +778,20 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
 
     viz = MeshcatVisualization(meshcat, opt, recording=bool(opt.replay))
     _make_anatomy_translucent(plant, scene_graph, opt.anatomy_alpha)
-    viz.illustration = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-        publish_period=opt.publish_period, role=Role.kIllustration, prefix="illustration"))
+    flat = ports is None
+    if flat:
+        ports = VisualizationPorts.of_plant(plant, scene_graph, wrench)
+    if opt.illustration:
+        viz.illustration = MeshcatVisualizer.AddToBuilder(builder, ports.query_object, meshcat, MeshcatVisualizerParams(
+            publish_period=opt.publish_period, role=Role.kIllustration, prefix="illustration",
+            default_color=opt.illustration_color, enable_alpha_slider=opt.alpha_sliders,
+            delete_on_initialization_event=opt.delete_on_initialization_event))
     if opt.proximity:
-        viz.proximity = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+        viz.proximity = MeshcatVisualizer.AddToBuilder(builder, ports.query_object, meshcat, MeshcatVisualizerParams(
             publish_period=opt.publish_period, role=Role.kProximity, prefix="proximity",
-            visible_by_default=False, default_color=Rgba(0.8, 0.5, 0.2, 0.4)))
+            visible_by_default=False, default_color=opt.proximity_color, enable_alpha_slider=opt.alpha_sliders,
+            initial_alpha_slider_value=opt.proximity_alpha,
+            delete_on_initialization_event=opt.delete_on_initialization_event))
 
     # Scales: L_ref = 3 capsule lengths; f_ref = the heaviest capsule's weight; tau_ref = |m| B_ref.
     g = np.asarray(getattr(getattr(scenario, "simulation", None), "gravity", [0, 0, -9.81]), float)
@@ -740,7 +809,8 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     if opt.contact_forces:
         from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 
-        viz.contact = ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
+        viz.contact = ContactVisualizer.AddToBuilder(builder, ports.contact_results, ports.query_object, meshcat,
+                                                     ContactVisualizerParams(
             publish_period=opt.publish_period, prefix="contact_forces", color=CONTACT_RGBA,
             newtons_per_meter=1.0 / force_scale,
             newton_meters_per_meter=1.0 / torque_scale, force_threshold=1e-3 * f_ref,
@@ -791,19 +861,24 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     overlay = builder.AddSystem(MagdrakeOverlay(
         meshcat, magnets, trails, trajectories, robot_bodies, opt, force_scale, torque_scale, max_length,
         arrow_radius, marker, events=events, readouts=specs, estimates=list(estimates)))
-    builder.Connect(plant.get_body_poses_output_port(), overlay.GetInputPort("body_poses"))
+    builder.Connect(ports.body_poses, overlay.GetInputPort("body_poses"))
     for name, port in estimates.items():
         builder.Connect(port, overlay.GetInputPort(f"estimate_{name}"))
     if magnets:
         for g_name in ("magnet_force", "magnet_torque", "magnet_field"):
-            builder.Connect(wrench.GetOutputPort(g_name), overlay.GetInputPort(g_name))
+            builder.Connect(ports.magnet[g_name], overlay.GetInputPort(g_name))
     viz.overlay = overlay
 
     grid = opt.field_grid
     if grid is not None and bindings:
         fg = builder.AddSystem(FieldGridArrows(meshcat, bindings, grid, radius=0.5 * arrow_radius))
-        builder.Connect(plant.get_body_poses_output_port(), fg.GetInputPort("body_poses"))
-        _connect_commands(builder, wrench, fg, bindings)
+        builder.Connect(ports.body_poses, fg.GetInputPort("body_poses"))
+        if flat:
+            _connect_commands(builder, wrench, fg, bindings)
+        else:
+            for sb in bindings:
+                if sb.source.n_inputs:
+                    builder.Connect(ports.commands[sb.source.name], fg.get_command_input_port(sb.source.name))
         viz.field_grid = fg
     return viz
 

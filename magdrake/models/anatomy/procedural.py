@@ -573,7 +573,7 @@ def _fillet(path: np.ndarray, radius: float, ds: float) -> np.ndarray:
     out = [path[0]]
     for i in range(1, len(path) - 1):
         a, b, c = path[i - 1], path[i], path[i + 1]
-        u, v = unit_vector(b - a), unit_vector(c - b)
+        u, v = unit_vector(b - a, dim=2), unit_vector(c - b, dim=2)
         turn = np.arccos(np.clip(u @ v, -1, 1))
         if turn < 1e-6:
             out.append(b)
@@ -612,7 +612,7 @@ def _build_phantom(p: VascularPhantomParams) -> Anatomy:
             on_edge = abs(e[0]) < 1e-12 or abs(e[0] - L) < 1e-12 or abs(e[1] + W / 2) < 1e-12 or abs(e[1] - W / 2) < 1e-12
             if on_edge:
                 nb = q[1] if end == 0 else q[-2]
-                out = unit_vector(e - nb)
+                out = unit_vector(e - nb, dim=2)
                 exits.append((i, end, e.copy(), out))
                 q = np.vstack([e + out * 2 * p.channel_width, q]) if end == 0 else np.vstack([q, e + out * 2 * p.channel_width])
         ext_paths.append(q)

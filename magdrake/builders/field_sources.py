@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import scenario as sc
-from .models.coil_pairs import HelmholtzMaxwellSystem, HelmholtzPair, MaxwellPair
-from .models.electromagnet import Electromagnet
-from .models.field_sources import LinearCurrentSource
+from .. import scenario as sc
+from ..models.coil_pairs import HelmholtzMaxwellSystem, HelmholtzPair, MaxwellPair
+from ..models.electromagnet import Electromagnet
+from ..models.field_sources import LinearCurrentSource
 
 
 class CoilSetSource(LinearCurrentSource):
@@ -18,7 +18,7 @@ class CoilSetSource(LinearCurrentSource):
     """
 
     def __init__(self, name, coils, limits, input_names):
-        from .models.loop import loops_field_and_gradient
+        from ..models.loop import loops_field_and_gradient
 
         self.coils = list(coils)
         elements = [getattr(c, "loop_elements", lambda: None)() for c in self.coils]
@@ -81,7 +81,7 @@ class CoilSetSource(LinearCurrentSource):
 
     def actuation_matrix(self, point) -> np.ndarray:
         """Per-ampere small-signal [b; g] (8, n) at ``point`` (paper eq. 9)."""
-        from .models.electromagnet import actuation_matrix
+        from ..models.electromagnet import actuation_matrix
         return actuation_matrix(self.coils, np.asarray(point, float))
 
 
@@ -131,7 +131,7 @@ def _core_law(k: "sc.CoilConfig"):
         if k.core_gain != 1.0 or k.saturation_current != 0.0:
             raise ValueError("give either the core's dimensions (core_radius, core_length) or core_gain / "
                              "saturation_current, not both: the dimensions determine the gain and saturation")
-        from .models.coil_core import cored_coil_parameters
+        from ..models.coil_core import cored_coil_parameters
 
         return cored_coil_parameters(k.radius, k.turns, k.length, k.core_radius, k.core_length or k.length,
                                      k.core_polarization, k.core_permeability)
@@ -140,7 +140,7 @@ def _core_law(k: "sc.CoilConfig"):
 
 def _check_clearance(path: str, coils, names) -> None:
     """Coils whose bodies (winding cylinders, cores included) intersect are an error."""
-    from .models.coil_geometry import CoilBody, overlapping_pairs
+    from ..models.coil_geometry import CoilBody, overlapping_pairs
 
     bodies = []
     for k in coils:

@@ -1,6 +1,6 @@
 """Continuum robots in a scenario: plant, insertion drive, control, logging and metrics.
 
-The builder (``magdrake.builder.build_simulation``) calls four hooks:
+The builders (``magdrake.builders``: the station and ``add_rod_control``) call four hooks:
 
 * :func:`add_rods` (before ``plant.Finalize``): every ``ContinuumRobot`` as a discretised rod
   (``plant.continuum_robot.add_continuum_robot``) on a prismatic insertion drive at its
@@ -35,9 +35,9 @@ import numpy as np
 from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 
-from . import scenario as sc
-from .plant.capsule import contact_properties, pose_to_transform
-from .systems.magnetic_wrench import RobotMagnet
+from .. import scenario as sc
+from ..plant.capsule import contact_properties, pose_to_transform
+from ..systems.magnetic_wrench import RobotMagnet
 
 __all__ = [
     "RodSetup",
@@ -104,7 +104,7 @@ class RodWiring:
 # ---------------------------------------------------------------------------------------------
 def rod_parameters(r: sc.ContinuumRobot):
     """``models.rod.RodParameters`` of a scenario ``ContinuumRobot``."""
-    from .models.rod import RodParameters
+    from ..models.rod import RodParameters
 
     return RodParameters(
         length=r.length, outer_diameter=r.outer_diameter, inner_diameter=r.inner_diameter,
@@ -120,7 +120,7 @@ def geometry_anatomy(scenario: sc.Scenario):
     ``rod_control.anatomy`` posed by ``rod_control.anatomy_position/_rpy_deg``, else a bundled
     ``environment.anatomy`` posed by ``environment.pose``.
     """
-    from .models.anatomy.procedural import ANATOMY_NAMES, load_bundled_anatomy
+    from ..models.anatomy.procedural import ANATOMY_NAMES, load_bundled_anatomy
 
     rc = scenario.rod_control
     if rc.anatomy:
@@ -181,7 +181,7 @@ def centerline_to_target(anatomy, target: str, X_WA: RigidTransform) -> np.ndarr
 
 
 def _rod_magnets(params, r: sc.ContinuumRobot):
-    from .models.rod import Magnet, tip_magnet
+    from ..models.rod import Magnet, tip_magnet
 
     mags = []
     if r.tip_magnet_moment > 0:
@@ -222,7 +222,7 @@ def _add_introducer(plant, handle, length: float, clearance: float, props) -> li
 # ---------------------------------------------------------------------------------------------
 def add_rods(plant, scene_graph, scenario: sc.Scenario) -> RodSetup:
     """Add every ContinuumRobot (before Finalize); ValueError names the robot and field."""
-    from .plant.continuum_robot import add_continuum_robot
+    from ..plant.continuum_robot import add_continuum_robot
 
     env = scenario.environment
     props = contact_properties(env.contact_stiffness, env.hunt_crossley_dissipation, env.friction)
@@ -289,7 +289,7 @@ def _actuator(scenario, rc, current_sources, arms):
     return names[0]
 
 
-def _filter_arms(setup: RodSetup, plant, arms):
+def keep_arms_off_the_rods(setup: RodSetup, plant, arms):
     """The arms work outside the body: no contact between them and the rods or the introducer."""
     if setup.scene_graph is None or not arms:
         return
@@ -304,23 +304,29 @@ def _filter_arms(setup: RodSetup, plant, arms):
             CollisionFilterDeclaration().ExcludeBetween(GeometrySet(arm_geoms), GeometrySet(rod_geoms)))
 
 
-def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wrench, current_sources: dict,
-                 arms: dict, events, out_dir: Path | None, meshcat=None) -> RodWiring:
-    """Wire drives, controller and logging of the rods (after Finalize); ValueError on bad settings.
-    ``out_dir`` None: the command recorder writes nothing (os.devnull)."""
-    from .plant.continuum_robot import connect_constant_desired_state
-    from .systems import rod as rcs
+def connect_rods(builder, station, scenario: sc.Scenario, *, out_dir: Path | None, meshcat=None) -> RodWiring:
+    """Wire drives, controller and logging of the rods on top of ``station``
+    (``builders.station.Station``, its Diagram added to ``builder``): each rod's PD desired state
+    (the station's ``<rod>.desired_state`` input) comes from its insertion drive, or is held at
+    the rod's initial insertion.  ValueError on bad settings.  ``out_dir`` None: the command
+    recorder writes nothing (os.devnull)."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from ..plant.continuum_robot import desired_state
+    from ..systems import rod as rcs
+
+    setup, plant, events = station.rods, station.plant, station.events
+    current_sources, arms, magnets = station.current_sources, station.arms, station.magnets
 
     rc = scenario.rod_control
     s = scenario.simulation
-    period, dt = 1.0 / s.control_rate, s.time_step
+    period, dt = 1.0 / s.control_rate, scenario.plant_config.time_step
     wiring = RodWiring(setup=setup, target_radius=rc.target_radius)
-    _filter_arms(setup, plant, arms)
     names = list(setup.handles)
     anatomy, X_WA = geometry_anatomy(scenario)
     if anatomy is not None:
         wiring.targets = anatomy_targets(anatomy, X_WA, rc.targets)
-    wrench_names = [m.name for m in wrench.magnets]
+    wrench_names = [m.name for m in magnets]
     for n, h in setup.handles.items():
         ref = rc.reference_direction or h.X_WEntry.rotation().matrix()[:, 0]
         wiring.references[n] = np.asarray(ref, float) / np.linalg.norm(ref)
@@ -335,7 +341,10 @@ def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wren
     wiring.controlled = controlled
     for n, h in setup.handles.items():
         if n != controlled:
-            connect_constant_desired_state(builder, plant, h, insertion_position=setup.configs[n].initial_insertion)
+            hold = builder.AddSystem(ConstantVectorSource(
+                desired_state(plant, h, insertion_position=setup.configs[n].initial_insertion)))
+            hold.set_name(f"{h.name}_desired_state")
+            builder.Connect(hold.get_output_port(), station.input_port(f"{n}.desired_state"))
 
     specs = []
     for n, h in setup.handles.items():
@@ -344,14 +353,14 @@ def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wren
                                        controlled=n == controlled,
                                        magnet=_controlled_magnet(h) if n == setup.tracked else None))
     if controlled is not None:
-        specs = _connect_controller(builder, plant, scenario, setup, wiring, specs, wrench=wrench,
+        specs = _connect_controller(builder, station, scenario, setup, wiring, specs,
                                     current_sources=current_sources, arms=arms, events=events,
                                     out_dir=None if out_dir is None else Path(out_dir), meshcat=meshcat,
                                     period=period, dt=dt)
-    signals = builder.AddSystem(rcs.RodSignals(specs, len(wrench.magnets)))
+    signals = builder.AddSystem(rcs.RodSignals(specs, len(magnets)))
     signals.set_name("rod_signals")
-    builder.Connect(plant.get_body_poses_output_port(), signals.GetInputPort("body_poses"))
-    builder.Connect(wrench.GetOutputPort("magnet_field"), signals.GetInputPort("magnet_field"))
+    builder.Connect(station.output_port("body_poses"), signals.GetInputPort("body_poses"))
+    builder.Connect(station.output_port("magnet_field"), signals.GetInputPort("magnet_field"))
     if controlled is not None:
         builder.Connect(wiring.controller.GetOutputPort("desired_heading"),
                         signals.GetInputPort(f"desired_heading_{controlled}"))
@@ -360,12 +369,13 @@ def connect_rods(builder, plant, scenario: sc.Scenario, setup: RodSetup, *, wren
     return wiring
 
 
-def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrench, current_sources, arms, events,
+def _connect_controller(builder, station, scenario, setup, wiring, specs, *, current_sources, arms, events,
                         out_dir, meshcat, period, dt):
-    from .models.trajectory import PathTrajectory
-    from .systems import rod as rcs
+    from ..models.trajectory import PathTrajectory
+    from ..systems import rod as rcs
 
     rc = scenario.rod_control
+    plant = station.plant
     n = wiring.controlled
     h, cfg = setup.handles[n], setup.configs[n]
     R_WE = h.X_WEntry.rotation().matrix()
@@ -377,7 +387,7 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
         raise ValueError(f"rod_control: robot '{n}' has no magnet to steer (tip_magnet_moment 0, no magnets)")
     tip = builder.AddSystem(rcs.RodTipState(h, mag))
     tip.set_name(f"{n}_tip_state")
-    builder.Connect(plant.get_body_poses_output_port(), tip.get_input_port(0))
+    builder.Connect(station.output_port("body_poses"), tip.get_input_port(0))
     wiring.tip_state = tip
     L = float(h.params.length)
     q_ref = 0.0
@@ -442,7 +452,7 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
     drive.set_name(f"{n}_insertion_drive")
     wiring.drive = drive
     builder.Connect(source.get_output_port(), drive.GetInputPort("command"))
-    builder.Connect(drive.get_output_port(), plant.get_desired_state_input_port(h.model_instance))
+    builder.Connect(drive.get_output_port(), station.input_port(f"{n}.desired_state"))
 
     # Actuator backend and the allocation mode.
     aname = _actuator(scenario, rc, current_sources, arms)
@@ -457,7 +467,7 @@ def _connect_controller(builder, plant, scenario, setup, wiring, specs, *, wrenc
         "" if f == "none" else "_force")
     refs = dict(field_ref=rc.field_magnitude, torque_ref=moment * rc.field_magnitude, force_ref=rc.force_scale)
     if aname in current_sources:
-        from .models.allocation import ElectromagnetAllocator
+        from ..models.allocation import ElectromagnetAllocator
 
         src = current_sources[aname]
         limits = src.equivalent_limits() if getattr(src, "saturating", False) else src.limits
@@ -566,7 +576,7 @@ def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
     introducer's exit (a clamp along the entry axis) with the tip on the path at arc length
     q - q_ref, along its tangent, or, with statics_force_scale, the compromise's tip direction
     (``models.rod_statics.tip_wrench_table``)."""
-    from .models.rod_statics import tip_wrench_table
+    from ..models.rod_statics import tip_wrench_table
 
     if path is None:
         raise ValueError("rod_control.feedforward: 'statics' needs an autonomous path (rod_control.kind: autonomous)")
@@ -593,10 +603,10 @@ def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
 
 
 def _arm_backend(scenario, rc, plant, arm, aname, p0, m0, d0, steering, force, blocks, refs, events, wiring):
-    from .models.allocation import PermanentMagnetAllocator
-    from .models.ur5_kinematics import UR5_POSITION_LOWER, UR5_POSITION_UPPER
-    from .systems import rod as rcs
-    from .systems.magnet_allocation import ArmMagnetKinematics
+    from ..models.allocation import PermanentMagnetAllocator
+    from ..models.ur5_kinematics import UR5_POSITION_LOWER, UR5_POSITION_UPPER
+    from ..systems import rod as rcs
+    from ..systems.magnet_allocation import ArmMagnetKinematics
 
     acfg = next(a for a in scenario.actuators if a.name == aname)
     kin = ArmMagnetKinematics(plant, [arm], [acfg.magnet_moment])
@@ -715,7 +725,7 @@ def rod_metrics(sim, data: np.ndarray, columns: list[str]) -> dict:
         if n == wiring.controlled:
             hd = get([f"{n}.desired_heading_{c}" for c in "xyz"])
             h = get([f"{n}.tip_heading_{c}" for c in "xyz"])
-            from .systems.rod import angle_deg
+            from ..systems.rod import angle_deg
 
             err = angle_deg(h, hd)
             e["heading_error_rms_deg"] = float(np.sqrt(np.mean(err**2)))
@@ -723,7 +733,7 @@ def rod_metrics(sim, data: np.ndarray, columns: list[str]) -> dict:
             e["allocation_mode"] = wiring.mode
         if f"{n}.estimated_x_m" in col and f"{n}.magnet_x_m" in col:
             # Magnetic tracking (paper section IV): estimate vs the true pose of the tracked magnet.
-            from .analysis.metrics import tracking_block
+            from ..analysis.metrics import tracking_block
 
             sampled = f"{n}.sampled_x_m" in col
             tr = tracking_block(get([f"{n}.estimated_{c}_m" for c in "xyz"]),

@@ -33,10 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .environment_anatomy import (CONTACT_METHODS, SPECIAL, bundled_anatomy_names, bundled_target_names,
+from ..environment_anatomy import (CONTACT_METHODS, SPECIAL, bundled_anatomy_names, bundled_target_names,
                                   check_environment, contact_method, load_environment_anatomy, resolve_mesh_file)
-from .models.anatomy import io as mesh_io
-from .models.anatomy.procedural import Anatomy
+from ..models.anatomy import io as mesh_io
+from ..models.anatomy.procedural import Anatomy
 
 # Loading and load-time checks live in magdrake.environment_anatomy (the config layer uses them);
 # they are re-exported here with the plant side.
@@ -126,8 +126,8 @@ def add_environment_anatomy(plant, scene_graph, env, *, rods: dict, capsules: di
     from pydrake.math import RigidTransform
     from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 
-    from .plant.anatomy_contact import ContactMaterial, SheathLock, material_proximity_properties, obj_text, add_anatomy_contact
-    from .plant.capsule import pose_to_transform
+    from ..plant.anatomy_contact import ContactMaterial, SheathLock, material_proximity_properties, obj_text, add_anatomy_contact
+    from ..plant.capsule import pose_to_transform
 
     anat = load_environment_anatomy(env)
     method = contact_method(env, anat)

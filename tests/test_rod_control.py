@@ -204,9 +204,9 @@ def test_keyboard_device_commands_and_records(tmp_path):
 
 def test_keyboard_controls_in_a_real_meshcat():
     msgpack = pytest.importorskip("msgpack")
-    from pydrake.geometry import Meshcat
+    from pydrake.geometry import Meshcat, MeshcatParams
 
-    mc = Meshcat()
+    mc = Meshcat(MeshcatParams(host="127.0.0.1"))  # loopback: Drake's default is every interface
     rcs.KeyboardCommandSource(mc, 0.1, [1, 0, 0], None, speed=0.01, max_speed=0.05)
     assert {"Advance (W)", "Stop (X)", "Retract (S)"} <= set(mc.GetButtonNames())
     assert {"Insertion speed (mm/s)", "Bend angle (deg)", "Bend plane (deg)"} <= set(mc.GetSliderNames())
@@ -274,13 +274,13 @@ def test_replaying_the_recorded_commands_reproduces_the_run_exactly(tmp_path):
 
 
 def test_keyboard_run_replays_exactly_headless(tmp_path):
-    from pydrake.geometry import Meshcat
+    from pydrake.geometry import Meshcat, MeshcatParams
 
     class ScriptedMeshcat(Meshcat):
         """A real Meshcat (visualisation included) whose user pressed W at 0.1 s and set 40 deg."""
 
         def __init__(self):
-            super().__init__()
+            super().__init__(MeshcatParams(host="127.0.0.1"))  # loopback only
             self.time = 0.0
 
         def GetButtonClicks(self, name):

@@ -44,11 +44,12 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from magdrake.builders.anatomy_contact import connect_anatomy_contact
 from magdrake.models.anatomy.procedural import load_bundled_anatomy
 from magdrake.models.rod import RodParameters
 from magdrake.plant.anatomy_contact import ContactMaterial, add_anatomy_contact, robot_body_contact_forces
 from magdrake.plant.continuum_robot import add_continuum_robot, centerline_points, desired_state, tip_pose
-from magdrake.systems.lumen_contact import LumenGeometry
+from magdrake.models.anatomy.lumen_geometry import LumenGeometry
 
 SPEED = 0.035          # m/s
 DISTANCE = 0.200       # m
@@ -163,7 +164,7 @@ def build_case(v: Variant, anatomy, geometry: LumenGeometry, *, catheter="valida
     traj = PiecewisePolynomial.FirstOrderHold([0.0, T, T + 1e-6, T + 100.0], np.column_stack([x0, x1, x2, x2]))
     src = builder.AddSystem(TrajectorySource(traj))
     builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(h.model_instance))
-    contact.connect(builder)
+    connect_anatomy_contact(builder, contact)
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = plant.GetMyContextFromRoot(sim.get_mutable_context())

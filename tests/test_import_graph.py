@@ -140,15 +140,9 @@ def test_models_import_only_models(graph):
     assert not bad, "models/ must import only models/:\n" + "\n".join(bad)
 
 
-#: Still to untangle: the anatomy contact's "lumen_force" method adds the LumenContactForce system
-#: (and builds its LumenGeometry) from the plant layer.  Only shrink this set.
-KNOWN_PLANT_TO_SYSTEMS = {"magdrake.plant.anatomy_contact -> magdrake.systems.lumen_contact"}
-
-
 def test_plant_imports_only_models(graph):
     bad = _violations(graph, lambda m: _in(m, "magdrake.plant"),
                       lambda t: _in(t, "magdrake.models") or _in(t, "magdrake.plant"))
-    bad = sorted(set(bad) - KNOWN_PLANT_TO_SYSTEMS)
     assert not bad, "plant/ must import only models/:\n" + "\n".join(bad)
 
 
@@ -157,16 +151,6 @@ def test_config_imports_neither_plant_nor_systems(graph):
     bad = _violations(graph, lambda m: m in CONFIG,
                       lambda t: t in CONFIG or _in(t, "magdrake.models"))
     assert not bad, "config modules must import only config modules and models/:\n" + "\n".join(bad)
-
-
-#: Private names still shared between systems/ modules; systems/ is being reworked (run-time state
-#: into the Context, issue 15 point 3) and these go with it.  Only shrink this set.
-KNOWN_PRIVATE_IN_SYSTEMS = {
-    "magdrake.systems.onboard_tracking: from magdrake.systems.estimators import _EkfState",
-    "magdrake.systems.onboard_tracking: from magdrake.systems.estimators import _EstimatorBase",
-    "magdrake.systems.onboard_tracking: from magdrake.systems.estimators import _Immutable",
-    "magdrake.systems.onboard_tracking: from magdrake.systems.sensor_array import _entropy",
-}
 
 
 def test_no_private_names_cross_modules(graph):
@@ -194,7 +178,6 @@ def test_no_private_names_cross_modules(graph):
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
                     and node.value.id in aliases and node.attr.startswith("_") and not node.attr.startswith("__")):
                 bad.append(f"{m}: {aliases[node.value.id]}.{node.attr}")
-    bad = set(bad) - KNOWN_PRIVATE_IN_SYSTEMS
     assert not bad, "private names used across modules:\n" + "\n".join(sorted(bad))
 
 
@@ -210,3 +193,35 @@ def test_benchmarks_have_no_import_cycles():
             elif isinstance(node, ast.ImportFrom) and not node.level and node.module in names:
                 edges[f.stem].add(node.module)
     assert not find_cycles(edges), find_cycles(edges)
+
+
+#: Most lines of one module (``wc -l``): one concept per module.
+MAX_MODULE_LINES = 600
+
+#: Modules allowed above MAX_MODULE_LINES, with the reason.  Only shrink this set.
+LONG_MODULES = {
+    # One algorithm each (a pipeline whose steps share the voxel grid and its bookkeeping).
+    "magdrake/models/anatomy/centerline_extraction.py": "one algorithm: TEASAR medial tree and its refinement",
+    "magdrake/models/anatomy/voxel_lumen.py": "one algorithm: the voxelised lumen (capped / inside / cavity)",
+    # The scenario schema: other sessions add fields to it in parallel; split after merging (issue 15).
+    "magdrake/scenario.py": "the scenario dataclasses, to be split after the parallel field additions merge",
+    # Being split under issue 15/16/19.
+    "magdrake/systems/visualization.py": "being split under issue 15/16/19",
+    "magdrake/analysis/plots.py": "being split under issue 15/16/19",
+    "magdrake/builders/rods.py": "being split under issue 15/16/19",
+    "magdrake/models/tracking/measurement.py": "being split under issue 15/16/19",
+    "magdrake/models/allocation.py": "being split under issue 15/16/19",
+    "magdrake/models/anatomy/io.py": "being split under issue 15/16/19",
+    "magdrake/models/anatomy/procedural.py": "being split under issue 15/16/19",
+    "magdrake/scenario_io.py": "being split under issue 15/16/19",
+    "magdrake/sweep.py": "being split under issue 15/16/19",
+}
+
+
+def test_modules_are_at_most_600_lines():
+    lines = {f.relative_to(ROOT).as_posix(): len(f.read_text().splitlines()) for f in _modules(PACKAGE).values()}
+    assert set(LONG_MODULES) <= set(lines), sorted(set(LONG_MODULES) - set(lines))
+    long = {f: n for f, n in lines.items() if n > MAX_MODULE_LINES and f not in LONG_MODULES}
+    assert not long, (f"modules over {MAX_MODULE_LINES} lines (split by concept, or add a single-algorithm "
+                      "module to LONG_MODULES with its reason):\n"
+                      + "\n".join(f"{f}: {n}" for f, n in sorted(long.items())))

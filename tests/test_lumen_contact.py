@@ -21,6 +21,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import quad
 
+from magdrake.builders.anatomy_contact import connect_anatomy_contact
 from magdrake.models.anatomy.procedural import Anatomy, Branch, EntryPoint
 from magdrake.models.anatomy.sdf import smooth_min
 from magdrake.models.rod import RodParameters
@@ -316,7 +317,7 @@ def push_through_bent_tube(method, *, dt, distance=0.02, mass_scale=1.0, materia
     xs = [desired_state(plant, h, insertion_position=q, insertion_velocity=v) for q in (0.0, distance)]
     src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, T], np.column_stack(xs))))
     builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(h.model_instance))
-    contact.connect(builder)
+    connect_anatomy_contact(builder, contact)
     sim = Simulator(builder.Build())
     ctx = plant.GetMyContextFromRoot(sim.get_mutable_context())
     sheath = SheathLock(h, an.entry_points["inlet"].position, an.entry_points["inlet"].direction)

@@ -57,6 +57,7 @@ from ..systems.magnetic_wrench import MagneticWrench, RobotMagnet, SourceBinding
 from ..systems.robot_pose import RobotPoses
 from ..systems.signals import FluidForces
 from . import plant_content as pc
+from .anatomy_contact import connect_anatomy_contact
 from .errors import BuildError, EventLog
 
 __all__ = ["Station", "build_station", "make_station", "SENSOR_OUTPUTS"]
@@ -173,7 +174,7 @@ def build_station(scenario: sc.Scenario, meshcat=None, *, prebuild_callback: Opt
         force_ports.append(fluid.GetOutputPort("spatial_forces"))
     _connect_forces(builder, plant, force_ports)
     if env_setup is not None:
-        env_setup.contact.connect(builder)
+        connect_anatomy_contact(builder, env_setup.contact)
 
     station = Station(s, None, plant, scene_graph, robots, rod_setup, arms,
                       {n: np.radians(next(a for a in s.actuators if a.name == n).initial_joints_deg) for n in arms},

@@ -3,8 +3,9 @@
 ``add_anatomy_contact(plant, scene_graph, anatomy, method=..., robots=[handle])`` (before
 ``Finalize``) registers the anatomy's contact model and sets the contact material on *both*
 sides (the anatomy geometry and the robots' collision geometries, whose ProximityProperties are
-replaced); after ``Finalize`` call ``contact.connect(builder)``, which wires the force system of
-the ``"lumen_force"`` method (a no-op for the others).  Methods, with the catheter benchmark's
+replaced); after ``Finalize`` call
+``magdrake.builders.anatomy_contact.connect_anatomy_contact(builder, contact)``, which wires the
+force system of the ``"lumen_force"`` method (a no-op for the others).  Methods, with the catheter benchmark's
 figures (benchmarks/catheter_contact.py, docs/contact.md):
 
 ``"hydroelastic_tissue"`` (default)
@@ -14,7 +15,7 @@ figures (benchmarks/catheter_contact.py, docs/contact.md):
     2.4x real time at dt 2 ms, 5.4x at 5 ms; it is also the reference (at 0.5 ms).
 ``"wall_boxes"``
     Point contact against convex wall pieces tangent to the lumen wall, generated from the exact
-    centerline (:meth:`~magdrake.systems.lumen_contact.LumenGeometry.wall_pieces`): box tiles,
+    centerline (:meth:`~magdrake.models.anatomy.lumen_geometry.LumenGeometry.wall_pieces`): box tiles,
     and spheres where branches join.  Tubular anatomies with a centerline only.  Use the
     ``"lagged"`` discrete contact approximation: with ``"sap"`` the convex friction model lifts a
     sliding contact off by mu |v_t| dt per step (7 um at 35 mm/s and 2 ms, against a 1 um
@@ -90,7 +91,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, DiscreteContactApproximation
 
-from ..systems.lumen_contact import LumenContactForce, LumenGeometry, stable_penalty
+from ..models.anatomy.lumen_geometry import LumenGeometry
 
 __all__ = [
     "METHODS",
@@ -206,7 +207,12 @@ class ContactMaterial:
 
 @dataclass
 class AnatomyContact:
-    """What :func:`add_anatomy_contact` registered; call :meth:`connect` after ``Finalize``."""
+    """What :func:`add_anatomy_contact` registered.
+
+    For the ``"lumen_force"`` method, call
+    :func:`magdrake.builders.anatomy_contact.connect_anatomy_contact` after ``Finalize``: it adds the
+    force system (a LumenContactForce, kept in ``force_system``).
+    """
 
     method: str
     plant: object
@@ -217,34 +223,8 @@ class AnatomyContact:
     X_WA: RigidTransform = field(default_factory=RigidTransform)
     point_stiffness: float | None = None
     hydroelastic_modulus: float | None = None
-    force_system: LumenContactForce | None = None
+    force_system: object | None = None  # the LumenContactForce system, once connected
     wall_pieces: object | None = None
-
-    def connect(self, builder, *, connect_to_plant: bool = True):
-        """Add and wire the lumen force system (method "lumen_force"); returns it (else None).
-
-        With ``connect_to_plant`` its ``spatial_forces`` output feeds the plant's
-        ``applied_spatial_force`` input; pass False to combine it with other wrenches yourself.
-        """
-        if self.method != "lumen_force":
-            return None
-        plant, m = self.plant, self.material
-        if not plant.is_finalized():
-            raise ValueError("AnatomyContact.connect must be called after plant.Finalize()")
-        m_pt = min(b.default_mass() for h in self.robots for b in h.bodies) / m.samples_per_body
-        k, c = stable_penalty(m_pt, plant.time_step(), stability=m.lumen_stability)
-        k = k if m.lumen_stiffness is None else m.lumen_stiffness
-        c = c if m.lumen_damping is None else m.lumen_damping
-        sys_ = builder.AddSystem(LumenContactForce(
-            plant, self.geometry, self.robots, stiffness=k, damping=c, friction=m.friction,
-            samples_per_body=m.samples_per_body, slip_velocity=m.slip_velocity))
-        sys_.set_name("lumen_contact_force")
-        builder.Connect(plant.get_body_poses_output_port(), sys_.GetInputPort("body_poses"))
-        builder.Connect(plant.get_body_spatial_velocities_output_port(), sys_.GetInputPort("body_spatial_velocities"))
-        if connect_to_plant:
-            builder.Connect(sys_.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
-        self.force_system = sys_
-        return sys_
 
 
 def obj_text(v: np.ndarray, f: np.ndarray) -> str:
@@ -293,7 +273,8 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
     centerline, sectors around it and thickness (wall_boxes); ``box_options``: further keywords
     of :meth:`LumenGeometry.wall_pieces`.  ``rod_resolution_hint``: capsule
     tessellation for hydroelastic methods (default the rod radius).  Returns an
-    :class:`AnatomyContact`; call its ``connect(builder)`` after ``Finalize``.
+    :class:`AnatomyContact`; for "lumen_force" call
+    :func:`~magdrake.builders.anatomy_contact.connect_anatomy_contact` after ``Finalize``.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -424,7 +405,7 @@ def robot_body_contact_forces(plant, root_context, contact: AnatomyContact, robo
     if contact.method == "lumen_force":
         sys_ = contact.force_system
         if sys_ is None:
-            raise ValueError("the lumen force system is not connected (call contact.connect(builder))")
+            raise ValueError("the lumen force system is not connected (call connect_anatomy_contact(builder, contact))")
         Fs, _, _ = sys_._eval(sys_.GetMyContextFromRoot(root_context))
         for row, bi in enumerate(sys_._idx):
             if int(bi) in index:

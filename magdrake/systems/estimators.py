@@ -95,7 +95,7 @@ def _sensor_layout(sensors):
                      f"got {type(sensors).__name__}")
 
 
-class _Immutable:
+class ImmutableState:
     """Frozen state value: arrays are made read-only, so Drake's state clones may share it
     (``deepcopy`` returns the object itself, which saves a deep copy per update)."""
 
@@ -109,7 +109,7 @@ class _Immutable:
 
 
 @dataclass(frozen=True)
-class _Out(_Immutable):
+class _Out(ImmutableState):
     poses: np.ndarray        # (6,)
     covariance: np.ndarray   # (25,)
     pose_cov: np.ndarray     # (36,)
@@ -118,7 +118,7 @@ class _Out(_Immutable):
     stale_run: int = 0       # consecutive samples that used no reading
 
 
-class _EstimatorBase(LeafSystem):
+class EstimatorBase(LeafSystem):
     """Ports, timing, measurement assembly and NIS events shared by the estimators."""
 
     def __init__(self, sensors, *, noise_std, sample_rate, offset, nis_probability,
@@ -243,14 +243,14 @@ class _EstimatorBase(LeafSystem):
 
 # ====================================================================================== EKF
 @dataclass(frozen=True)
-class _EkfState(_Immutable):
+class EkfState(ImmutableState):
     x: np.ndarray
     P: np.ndarray
     t: float
     out: _Out
 
 
-class DipoleEkfEstimator(_EstimatorBase):
+class DipoleEkfEstimator(EstimatorBase):
     """EKF magnet-pose estimator (state ``[p, v, m_hat]``), see the module docstring.
 
     ``sensors``: a ``SensorArray`` or a ``MagneticSensorArray`` (layout, orientations, noise and
@@ -275,7 +275,7 @@ class DipoleEkfEstimator(_EstimatorBase):
                               sigma_a=sigma_a, sigma_omega=sigma_omega, t0=t0,
                               nis_probability=nis_probability)
         e = self._ekf
-        self._declare_outputs(_EkfState(e.x.copy(), e.P.copy(), e.t,
+        self._declare_outputs(EkfState(e.x.copy(), e.P.copy(), e.t,
                                         self._outputs(e.x, e.P, np.nan, 0)))
 
     @staticmethod
@@ -294,7 +294,7 @@ class DipoleEkfEstimator(_EstimatorBase):
 
 
 def ekf_update(system, context, state):
-    """One EKF step of an estimator system (``_ekf``, ``_outputs``, an ``_EkfState`` state):
+    """One EKF step of an estimator system (``_ekf``, ``_outputs``, an ``EkfState`` state):
     restore the filter from the context, predict to the context time, update, store."""
     s = system._value(context)
     z, mask = system._measurement(context)
@@ -306,18 +306,18 @@ def ekf_update(system, context, state):
     run = system._nis_event(t, res.nis, res.dof, res.nis_threshold, res.nis_exceeded, s.out.exceed_run, events)
     stale = system._stall_event(t, int(res.dof), s.out.stale_run, events)
     out = system._outputs(ekf.x, ekf.P, res.nis, res.dof, run, stale)
-    state.get_mutable_abstract_state(system._state).set_value(_EkfState(ekf.x.copy(), ekf.P.copy(), ekf.t, out))
+    state.get_mutable_abstract_state(system._state).set_value(EkfState(ekf.x.copy(), ekf.P.copy(), ekf.t, out))
 
 
 # ======================================================================================= LM
 @dataclass(frozen=True)
-class _LmState(_Immutable):
+class _LmState(ImmutableState):
     last: Optional[LmResult]
     k: int
     out: _Out
 
 
-class DipoleLmEstimator(_EstimatorBase):
+class DipoleLmEstimator(EstimatorBase):
     """Per-sample Levenberg-Marquardt magnet-pose estimator, see the module docstring.
 
     ``sensors``: a ``SensorArray`` or ``MagneticSensorArray``; ``moment_magnitude`` A m^2;

@@ -38,9 +38,9 @@ from ..models.tracking.ekf import SensorPoseEkf
 from ..models.tracking.lm import LmResult, SensorPoseLmTracker
 from ..models.tracking.measurement import SensorOnRobotModel, quaternion_to_rotation, rotation_to_quaternion
 from ..models.tracking.sensors import SensorArray
-from .estimators import _EkfState, _EstimatorBase, _Immutable, ekf_update
+from .estimators import EkfState, EstimatorBase, ImmutableState, ekf_update
 from .events import declare_event_state
-from .sensor_array import _entropy
+from .sensor_array import seed_entropy
 
 __all__ = ["OnboardMagneticSensor", "SensorPoseEkfEstimator", "SensorPoseLmEstimator", "Mounting"]
 
@@ -77,7 +77,7 @@ class Mounting:
 
 
 @dataclass(frozen=True)
-class _Sample(_Immutable):
+class _Sample(ImmutableState):
     k: int
     readings: np.ndarray
     valid: np.ndarray
@@ -110,7 +110,7 @@ class OnboardMagneticSensor(LeafSystem):
                                    sample_rate=sample_rate, saturation=saturation, dead_sensors=tuple(dead_channels),
                                    seed=seed)
         # the noise seed is a parameter of the Context (see set_noise_seed)
-        self._seed_param = self.DeclareAbstractParameter(AbstractValue.Make(int(_entropy(seed))))
+        self._seed_param = self.DeclareAbstractParameter(AbstractValue.Make(int(seed_entropy(seed))))
         self._body = int(body_index)
         self.offset = float(offset)
         self.n_sensors = m
@@ -165,7 +165,7 @@ class OnboardMagneticSensor(LeafSystem):
 
 
 @dataclass(frozen=True)
-class _Out(_Immutable):
+class _Out(ImmutableState):
     poses: np.ndarray        # (6,) robot [p, heading]
     covariance: np.ndarray   # (36,) sensor tangent covariance
     nis: np.ndarray          # (2,)
@@ -180,7 +180,7 @@ def _robot_out(mounting: Mounting, p_S, q_S, C6, nis, dof, run, stale=0) -> _Out
                 stale)
 
 
-class _SensorPoseBase(_EstimatorBase):
+class _SensorPoseBase(EstimatorBase):
     def _declare_sensor_outputs(self, state_value):
         self._state = self.DeclareAbstractState(AbstractValue.Make(state_value))
         if self._events:  # abstract state 1 (0 is the filter state)
@@ -213,7 +213,7 @@ class SensorPoseEkfEstimator(_SensorPoseBase):
         self._ekf = SensorPoseEkf(mdl.coil_positions, mdl.coil_moments, x0, P0, noise_std=self._noise_std,
                                   sigma_a=sigma_a, sigma_omega=sigma_omega, t0=t0, nis_probability=nis_probability)
         e = self._ekf
-        self._declare_sensor_outputs(_EkfState(e.x.copy(), e.P.copy(), e.t, self._outputs(e.x, e.P, np.nan, 0)))
+        self._declare_sensor_outputs(EkfState(e.x.copy(), e.P.copy(), e.t, self._outputs(e.x, e.P, np.nan, 0)))
 
     def _outputs(self, x, P, nis, dof, run=0, stale=0) -> _Out:
         from ..models.tracking.measurement import quaternion_rate_matrix
@@ -232,7 +232,7 @@ class SensorPoseEkfEstimator(_SensorPoseBase):
 
 
 @dataclass(frozen=True)
-class _LmState(_Immutable):
+class _LmState(ImmutableState):
     last: Optional[LmResult]
     k: int
     out: _Out

@@ -74,7 +74,8 @@ class _Sample:
         return self
 
 
-def _entropy(seed) -> int:
+def seed_entropy(seed) -> int:
+    """The int seed of a random parameter from an int >= 0, a numpy Generator or None (fresh entropy)."""
     if isinstance(seed, np.random.Generator):
         return int(seed.integers(0, 2**63 - 1))
     if seed is None:
@@ -133,7 +134,7 @@ class MagneticSensorArray(LeafSystem):
         self._tracked = None if tracked_magnet is None else int(tracked_magnet)
         # The noise seed is a parameter of the Context (a Monte Carlo sets it per run, see
         # set_noise_seed); each sample's generator is seeded by (seed, sample index).
-        self._seed_param = self.DeclareAbstractParameter(AbstractValue.Make(int(_entropy(sensors.seed))))
+        self._seed_param = self.DeclareAbstractParameter(AbstractValue.Make(int(seed_entropy(sensors.seed))))
         self._offset = offset
         self._period = sensors.dt
         n = sensors.n_sensors

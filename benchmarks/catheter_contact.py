@@ -45,7 +45,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from magdrake.builders.anatomy_contact import connect_anatomy_contact
-from magdrake.models.anatomy.procedural import load_bundled_anatomy
+from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 from magdrake.models.rod import RodParameters
 from magdrake.plant.anatomy_contact import ContactMaterial, add_anatomy_contact, robot_body_contact_forces
 from magdrake.plant.continuum_robot import add_continuum_robot, centerline_points, desired_state, tip_pose

@@ -47,7 +47,8 @@ def _cmd_check(args) -> int:
     initial conditions and evaluate the initial state once (no simulation): a scenario that
     passes ``check`` builds in ``run``.  Build errors exit 2 naming the field."""
     from .builders import BuildError, check_build
-    from .scenario_io import load_scenario, short_text
+    from .scenario_io import load_scenario
+    from .scenario_io.errors import short_text
 
     s = load_scenario(args.scenario, _overrides(args))
     label = short_text(args.scenario, 300)
@@ -209,7 +210,8 @@ def _cmd_anatomy(args) -> int:
         print(graph.summary() if hasattr(graph, "summary") else f"wrote {args.out}")
         print(f"centerline written to {args.out} (x_m, y_m, z_m, radius_m, branch_id)")
         return 0
-    from .models.anatomy.procedural import ANATOMY_NAMES, generate_and_write
+    from .models.anatomy.params import ANATOMY_NAMES
+    from .models.anatomy.procedural import generate_and_write
 
     names = list(ANATOMY_NAMES) if args.name == "all" else [args.name]
     for name in names:

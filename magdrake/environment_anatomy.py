@@ -15,7 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from .models.anatomy import io as mesh_io
-from .models.anatomy.procedural import ANATOMY_NAMES, Anatomy, bundled_anatomy_dir, load_bundled_anatomy
+from .models.anatomy import tet_mesh, volume_io
+from .models.anatomy.anatomy_files import bundled_anatomy_dir, load_bundled_anatomy
+from .models.anatomy.data_model import Anatomy
+from .models.anatomy.params import ANATOMY_NAMES
 
 __all__ = ["SPECIAL", "CONTACT_METHODS", "resolve_mesh_file", "load_environment_anatomy", "check_environment",
            "contact_method", "bundled_anatomy_names", "bundled_target_names", "is_mesh_name"]
@@ -90,14 +93,14 @@ def _load_cached(anatomy: str, volume: str, unit: str, scale: float, soft: bool,
         info["watertight"] = bool(mesh.is_watertight)
     if path.suffix.lower() in mesh_io.VOLUME_EXTENSIONS or volume:
         vpath = path if not volume else resolve_mesh_file(volume)
-        tet_v, tets = mesh_io.load_volume(vpath, scale=scale, unit=unit, soft=soft and not refine)
+        tet_v, tets = volume_io.load_volume(vpath, scale=scale, unit=unit, soft=soft and not refine)
         if refine:
-            tet_v, tets, n_new = mesh_io.refine_volume_for_soft(tet_v, tets)
+            tet_v, tets, n_new = tet_mesh.refine_volume_for_soft(tet_v, tets)
             info["refined_new_vertices"] = int(n_new)
             if soft:
-                mesh_io.check_soft_volume(tet_v, tets, source=str(vpath))
+                tet_mesh.check_soft_volume(tet_v, tets, source=str(vpath))
         if len(wall_f) == 0:  # the volume's boundary is the wall surface
-            wall_f = mesh_io.tet_boundary_faces(tets)
+            wall_f = tet_mesh.tet_boundary_faces(tets)
             used = np.unique(wall_f)
             remap = -np.ones(len(tet_v), np.int64)
             remap[used] = np.arange(len(used))
@@ -112,7 +115,8 @@ def load_environment_anatomy(env) -> Anatomy | None:
     """The anatomy of ``env`` (an EnvironmentConfig) in metres, in its own frame; None for none/floor.
 
     Raises ValueError / FileNotFoundError naming the file and what is wrong (see
-    :func:`magdrake.models.anatomy.io.load_surface` and ``load_volume``).
+    :func:`magdrake.models.anatomy.io.load_surface` and
+    :func:`magdrake.models.anatomy.volume_io.load_volume`).
     """
     if env.anatomy in SPECIAL:
         return None

@@ -39,9 +39,11 @@ import numpy as np
 import yaml
 
 from . import scenario as sc
-from . import scenario_io as sio
 from .config_fields import config_field as _f
-from .scenario_io import ScenarioError
+from .scenario_io import ScenarioError, parse_scenario_text, resolve_scenario_source
+from .scenario_io.overrides import apply_override, split_path
+from .scenario_io.schema import check_ranges, check_raw, describe_value, record_hints
+from .scenario_io.yaml_text import ScenarioLoader, Tagged, dump_raw
 
 MAX_VARIANTS = 1_000_000
 
@@ -317,7 +319,7 @@ def resolve_parameter_field(base_tree: dict, path: str) -> dict:
     suggestion), an index beyond a list in the base, or a step into a plain value.
     """
     try:
-        parts = sio.split_path(path)
+        parts = split_path(path)
     except ScenarioError as exc:
         raise ValueError(str(exc).replace("--set ", "")) from None
     tp: Any = sc.Scenario
@@ -329,7 +331,7 @@ def resolve_parameter_field(base_tree: dict, path: str) -> dict:
         if origin is typing.Union:
             args = [a for a in typing.get_args(tp) if a is not type(None)]
             if all(dc.is_dataclass(a) for a in args):
-                tag = node.tag if isinstance(node, sio.Tagged) else args[0].__name__
+                tag = node.tag if isinstance(node, Tagged) else args[0].__name__
                 tp = next((a for a in args if a.__name__ == tag), args[0])
             else:
                 tp = args[0]
@@ -346,7 +348,7 @@ def resolve_parameter_field(base_tree: dict, path: str) -> dict:
             continue
         if not dc.is_dataclass(tp):
             raise ValueError(f"'{walked}' is a value, it has no field '{part}'")
-        hints = sio.record_hints(tp)
+        hints = record_hints(tp)
         if part not in hints:
             close = difflib.get_close_matches(part, list(hints), n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
@@ -386,7 +388,7 @@ def bundled_studies() -> dict:
     out = {}
     for entry in sorted(resources.files("magdrake.studies").iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".yaml"):
-            raw = yaml.load(entry.read_text(), Loader=sio.ScenarioLoader) or {}
+            raw = yaml.load(entry.read_text(), Loader=ScenarioLoader) or {}
             out[entry.name[:-5]] = str(raw.get("description", "")).strip()
     return out
 
@@ -422,7 +424,7 @@ def _build(value, tp):
         return tp(**{k: _build(v, hints[k]) for k, v in value.items()})
     if tp is float:
         return float(value)
-    if isinstance(value, sio.Tagged):
+    if isinstance(value, Tagged):
         return dict(value)
     return value
 
@@ -434,7 +436,7 @@ def base_source(study: Study, base_dir=None) -> tuple:
         candidate = Path(base_dir) / base
         if candidate.is_file():
             base = str(candidate)
-    return sio.resolve_scenario_source(base)
+    return resolve_scenario_source(base)
 
 
 def parse_study_text(text: str, label: str = "<string>", base_dir=None) -> Study:
@@ -446,17 +448,17 @@ def parse_study_text(text: str, label: str = "<string>", base_dir=None) -> Study
     well formed, and that an objective's names are metrics or parameters with bounded ranges.
     """
     try:
-        tree = yaml.load(text, Loader=sio.ScenarioLoader)
+        tree = yaml.load(text, Loader=ScenarioLoader)
     except yaml.YAMLError as exc:
         raise StudyError(f"{label}: not valid YAML: {exc}") from None
     if not isinstance(tree, dict):
-        raise StudyError(f"{label}: the top level must be a mapping of study fields, got {sio.describe_value(tree)}")
+        raise StudyError(f"{label}: the top level must be a mapping of study fields, got {describe_value(tree)}")
     errors: list = []
-    sio.check_raw(tree, Study, "", errors)
+    check_raw(tree, Study, "", errors)
     if errors:
         raise StudyError(_format(label, errors))
     study = _build(tree, Study)
-    sio.check_ranges(study, "", errors)
+    check_ranges(study, "", errors)
     if errors:
         raise StudyError(_format(label, errors))
     _check_study(study, base_dir, errors)
@@ -475,13 +477,13 @@ def _check_study(study: Study, base_dir, errors: list) -> None:
         return
     try:
         text, blabel = base_source(study, base_dir)
-        sio.parse_scenario_text(text, blabel, study.overrides)
+        parse_scenario_text(text, blabel, study.overrides)
     except ScenarioError as exc:
         errors.append(f"base: {exc}")
         return
-    base_tree = yaml.load(text, Loader=sio.ScenarioLoader) or {}
+    base_tree = yaml.load(text, Loader=ScenarioLoader) or {}
     for a in study.overrides:
-        sio.apply_override(base_tree, a)
+        apply_override(base_tree, a)
     if not study.parameters:
         errors.append("parameters: give at least one parameter to vary")
     paths = [p.path for p in study.parameters]
@@ -541,4 +543,4 @@ def load_study(name_or_path: str) -> Study:
 
 def study_to_yaml(study: Study) -> str:
     """The resolved study as YAML (every field)."""
-    return sio.dump_raw(_plain(dc.asdict(study)))
+    return dump_raw(_plain(dc.asdict(study)))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from magdrake.cli import main
-from magdrake.models.anatomy.procedural import bundled_anatomy_dir
+from magdrake.models.anatomy.anatomy_files import bundled_anatomy_dir
 
 
 def _run(capsys, *argv) -> tuple[int, str, str]:

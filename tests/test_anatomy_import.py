@@ -23,18 +23,16 @@ from magdrake.models.anatomy.inspect import (
     report_text,
     tet_radius_ratio,
 )
-from magdrake.models.anatomy.io import (
+from magdrake.models.anatomy.io import load_surface
+from magdrake.models.anatomy.tet_mesh import (
     check_soft_volume,
-    convert_volume_to_vtk,
     interior_vertex_mask,
-    load_surface,
-    load_volume,
     problematic_simplices,
     refine_volume_for_soft,
     tet_boundary_faces,
     tet_signed_volumes,
-    write_vtk_tets,
 )
+from magdrake.models.anatomy.volume_io import convert_volume_to_vtk, load_volume, write_vtk_tets
 
 ARC_SCALE = 0.013
 STOMACH_SCALE = 0.022

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from magdrake.models.anatomy import procedural as P
+from magdrake.models import anatomy as P
 
 NAMES = P.ANATOMY_NAMES
 ROOT = Path(__file__).resolve().parents[1]

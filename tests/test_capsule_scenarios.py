@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from magdrake.models.anatomy.procedural import load_bundled_anatomy
+from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import load_scenario
 

@@ -108,7 +108,7 @@ def test_soft_volume_without_interior_vertices_is_rejected_and_refine_fixes_it()
     assert "environment.anatomy" in msg and "no interior vertices" in msg and "refine_volume" in msg
     s = _scenario(f"anatomy: {TP / 'stomach.msh'}\nmodel: soft\nscale: 0.022\nrefine_volume: true")
     from magdrake.builders.anatomy import load_environment_anatomy
-    from magdrake.models.anatomy.io import interior_vertex_mask
+    from magdrake.models.anatomy.tet_mesh import interior_vertex_mask
 
     a = load_environment_anatomy(s.environment)
     assert interior_vertex_mask(len(a.tet_vertices), a.tets).sum() > 0
@@ -136,7 +136,7 @@ def test_capsule_resting_in_soft_stomach_balances_its_weight(tmp_path):
     """A capsule dropped into the antrum comes to rest; the wall force (normal + friction) = m g."""
     import pandas as pd
 
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 
     anat = load_bundled_anatomy("stomach")
     p0 = np.asarray(anat.targets["antrum"].position)
@@ -188,7 +188,7 @@ def test_free_anatomy_rests_on_its_table(tmp_path):
 
 def test_sheath_locks_exactly_the_joints_behind_the_entry(tmp_path):
     from magdrake.builders import build_simulation, set_initial_conditions
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
     from pydrake.systems.analysis import Simulator
 
     anat = load_bundled_anatomy("aortic_arch")
@@ -231,7 +231,7 @@ def test_sheath_locks_exactly_the_joints_behind_the_entry(tmp_path):
 
 
 def test_metrics_json_carries_contact_metrics(tmp_path):
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 
     p0 = np.asarray(load_bundled_anatomy("stomach").targets["antrum"].position)
     s = _scenario("anatomy: stomach\nmodel: soft", CAPSULE.format(pos=list(map(float, p0))), duration=0.3)

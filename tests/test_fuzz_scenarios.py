@@ -25,8 +25,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from magdrake.scenario_io import (ScenarioError, Tagged, bundled_scenarios, dump_raw, load_yaml_text,
-                                  parse_scenario_text, resolve_scenario_source)
+from magdrake.scenario_io import ScenarioError, bundled_scenarios, parse_scenario_text, resolve_scenario_source
+from magdrake.scenario_io.yaml_text import Tagged, dump_raw, load_yaml_text
 
 FUZZ = dict(derandomize=True, database=None, deadline=timedelta(seconds=10), print_blob=True,
             suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

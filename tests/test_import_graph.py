@@ -19,6 +19,12 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "magdrake"
 CONFIG = {"magdrake.scenario", "magdrake.rod_config", "magdrake.config_fields", "magdrake.scenario_io",
           "magdrake.environment_anatomy"}
+#: Config packages: every module in them is config.
+CONFIG_PACKAGES = ("magdrake.scenario_io",)
+
+
+def _is_config(module: str) -> bool:
+    return module in CONFIG or any(module.startswith(p + ".") for p in CONFIG_PACKAGES)
 
 
 def _modules(package: Path) -> dict[str, Path]:
@@ -148,8 +154,7 @@ def test_plant_imports_only_models(graph):
 
 def test_config_imports_neither_plant_nor_systems(graph):
     assert CONFIG <= set(graph), CONFIG - set(graph)
-    bad = _violations(graph, lambda m: m in CONFIG,
-                      lambda t: t in CONFIG or _in(t, "magdrake.models"))
+    bad = _violations(graph, _is_config, lambda t: _is_config(t) or _in(t, "magdrake.models"))
     assert not bad, "config modules must import only config modules and models/:\n" + "\n".join(bad)
 
 
@@ -210,11 +215,6 @@ LONG_MODULES = {
     "magdrake/analysis/plots.py": "being split under issue 15/16/19",
     "magdrake/builders/rods.py": "being split under issue 15/16/19",
     "magdrake/models/tracking/measurement.py": "being split under issue 15/16/19",
-    "magdrake/models/allocation.py": "being split under issue 15/16/19",
-    "magdrake/models/anatomy/io.py": "being split under issue 15/16/19",
-    "magdrake/models/anatomy/procedural.py": "being split under issue 15/16/19",
-    "magdrake/scenario_io.py": "being split under issue 15/16/19",
-    "magdrake/sweep.py": "being split under issue 15/16/19",
 }
 
 

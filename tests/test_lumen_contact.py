@@ -22,7 +22,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import quad
 
 from magdrake.builders.anatomy_contact import connect_anatomy_contact
-from magdrake.models.anatomy.procedural import Anatomy, Branch, EntryPoint
+from magdrake.models.anatomy.data_model import Anatomy, Branch, EntryPoint
 from magdrake.models.anatomy.sdf import smooth_min
 from magdrake.models.rod import RodParameters
 from magdrake.plant.anatomy_contact import (
@@ -148,7 +148,7 @@ def test_smooth_min_weights_match_generator_and_finite_differences():
 
 def test_procedural_arch_lumen_mesh_on_zero_level():
     """The generator's lumen mesh (marching cubes of its own SDF) lies on phi = 0 of our union."""
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 
     a = load_bundled_anatomy("aortic_arch")
     g = LumenGeometry.from_anatomy(a)
@@ -376,7 +376,7 @@ def test_add_anatomy_contact_arguments():
 
 def push_into_arch_wall(method, *, tilt_deg=20.0, distance=0.045, dt=2e-3):
     """Rod entering the aortic arch's descending aorta tilted by ``tilt_deg``: it meets the wall."""
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 
     an = load_bundled_anatomy("aortic_arch")
     p = RodParameters(length=0.08, outer_diameter=1.5e-3, inner_diameter=1.0e-3, youngs_modulus=120e6,

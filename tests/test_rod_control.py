@@ -520,7 +520,7 @@ def test_arm_torque_is_realised_as_a_stable_field():
 def test_centerline_path_to_a_target_runs_forward_from_the_entry():
     from pydrake.math import RigidTransform
 
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
     from magdrake.builders.rods import centerline_to_target
 
     a = load_bundled_anatomy("bronchial_tree")

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from magdrake.models.anatomy.procedural import load_bundled_anatomy
+from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 from magdrake.runner import run_scenario
 from magdrake.scenario_io import load_scenario
 

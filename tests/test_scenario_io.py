@@ -118,7 +118,7 @@ import re  # noqa: E402
 import time  # noqa: E402
 import typing  # noqa: E402
 
-from magdrake import scenario_io as sio  # noqa: E402
+from magdrake.scenario_io import schema as sio  # noqa: E402
 
 
 def _file_err(path):

@@ -18,8 +18,9 @@ import yaml
 
 from magdrake.study import (StudyError, bundled_studies, extract_metric, load_study, parse_study_text,
                             study_variants, variant_id)
-from magdrake.sweep import (ResultsStore, SweepError, open_executor, result_columns, run_sweep, sweep_main,
-                            verify_resumed_rows)
+from magdrake.sweep import ResultsStore, SweepError, open_executor, run_sweep, sweep_main
+from magdrake.sweep.results import result_columns
+from magdrake.sweep.resume import verify_resumed_rows
 
 # Six tiny variants: Helmholtz current x capsule mass, one mass invalid (two variants).
 SWEEP = textwrap.dedent("""
@@ -401,15 +402,16 @@ def test_local_cluster_listens_on_loopback_only_unless_host_is_given():
 def test_sweep_host_option(study_file, tmp_path, monkeypatch, capsys):
     """--host reaches run_sweep (and so the cluster) with a warning on stderr; loopback needs none;
     a host this machine cannot listen on, or --host without a local cluster, is a one-line error."""
-    import magdrake.sweep as sweep_mod
+    import magdrake.sweep.cli as sweep_cli
+    from magdrake.sweep import SweepSummary
 
     seen = {}
 
     def fake_run_sweep(study, out, **kw):
         seen.update(kw)
-        return sweep_mod.SweepSummary(out_dir=Path(out), executor="fake")
+        return SweepSummary(out_dir=Path(out), executor="fake")
 
-    monkeypatch.setattr(sweep_mod, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr(sweep_cli, "run_sweep", fake_run_sweep)
     args = [str(study_file), "--out", str(tmp_path / "out"), "--no-plots", "--quiet"]
     assert sweep_main(args + ["--host", "0.0.0.0"]) == 0 and seen["host"] == "0.0.0.0"
     err = capsys.readouterr().err
@@ -478,10 +480,10 @@ def test_resume_reruns_variants_whose_run_folder_disagrees(tmp_path):
     assert again.executed == 0 and not [ln for ln in lines if ln.startswith("resume: variant")]
 
     # the other side: a results.csv value that its run folder does not back up
-    from magdrake.sweep import _Context
+    from magdrake.sweep.tasks import SweepContext
 
     cols, kinds = result_columns(study)
-    ctx = _Context(study, out)
+    ctx = SweepContext(study, out)
     for column, value, why in (("metric:realtime_factor", 123.0, "metrics.json has realtime_factor"),
                                ("metric:robots.capsule.orientation_rms_deg", None, "orientation_rms_deg"),
                                ("param:robots[0].mass", 0.005, "param:robots[0].mass = 0.005"),

@@ -48,7 +48,7 @@ def _scenario_loader():
     The scenario I/O module's loader does both; reused so run folders parse exactly as
     scenario files do.
     """
-    from ..scenario_io import ScenarioLoader  # noqa: PLC0415  (package-internal, same parsing rules)
+    from ..scenario_io.yaml_text import ScenarioLoader  # noqa: PLC0415  (package-internal, same parsing rules)
 
     return ScenarioLoader
 

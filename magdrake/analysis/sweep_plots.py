@@ -53,13 +53,14 @@ def study_units(study) -> dict:
     """Column -> unit (and ``label:<column>`` -> custom label) for a study's results."""
     import yaml
 
-    from .. import scenario_io as sio
+    from ..scenario_io.overrides import apply_override
+    from ..scenario_io.yaml_text import ScenarioLoader
     from ..study import base_source, metric_unit, parameter_unit
 
     text, _ = base_source(study)
-    tree = yaml.load(text, Loader=sio.ScenarioLoader) or {}
+    tree = yaml.load(text, Loader=ScenarioLoader) or {}
     for a in study.overrides:
-        sio.apply_override(tree, a)
+        apply_override(tree, a)
     out = {}
     for p in study.parameters:
         out[f"param:{p.path}"] = parameter_unit(tree, p.path)

@@ -35,8 +35,8 @@ import numpy as np
 
 from ..environment_anatomy import (CONTACT_METHODS, SPECIAL, bundled_anatomy_names, bundled_target_names,
                                   check_environment, contact_method, load_environment_anatomy, resolve_mesh_file)
-from ..models.anatomy import io as mesh_io
-from ..models.anatomy.procedural import Anatomy
+from ..models.anatomy import tet_mesh
+from ..models.anatomy.data_model import Anatomy
 
 # Loading and load-time checks live in magdrake.environment_anatomy (the config layer uses them);
 # they are re-exported here with the plant side.
@@ -73,7 +73,7 @@ def _mass_properties(anat: Anatomy, mass: float):
 
     if len(anat.tets):
         v, t = anat.tet_vertices, anat.tets
-        faces = mesh_io.tet_boundary_faces(t)
+        faces = tet_mesh.tet_boundary_faces(t)
         mesh = trimesh.Trimesh(v, faces, process=False)
     else:
         mesh = trimesh.Trimesh(anat.wall_vertices, anat.wall_faces, process=False)

@@ -47,7 +47,8 @@ from pathlib import Path
 from pydrake.systems.framework import LeafSystem, PortDataType
 
 from .. import scenario as sc
-from ..scenario_io import ScenarioError, plugin_params
+from ..scenario_io import ScenarioError
+from ..scenario_io.schema import plugin_params
 from .errors import BuildError
 
 __all__ = ["load_factory", "make_plugin", "add_given_system", "connect_plugin_inputs", "plugin_output", "drive_station_inputs"]

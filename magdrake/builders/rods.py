@@ -120,7 +120,8 @@ def geometry_anatomy(scenario: sc.Scenario):
     ``rod_control.anatomy`` posed by ``rod_control.anatomy_position/_rpy_deg``, else a bundled
     ``environment.anatomy`` posed by ``environment.pose``.
     """
-    from ..models.anatomy.procedural import ANATOMY_NAMES, load_bundled_anatomy
+    from ..models.anatomy.anatomy_files import load_bundled_anatomy
+    from ..models.anatomy.params import ANATOMY_NAMES
 
     rc = scenario.rod_control
     if rc.anatomy:

@@ -1,35 +1,37 @@
-"""Anatomies: procedural generators (``procedural``) and their data model.
+"""Anatomies: procedural generators (``procedural``), their parameters (``params``), data model
+(``data_model``) and files (``anatomy_files``).
 
-The procedural API is re-exported lazily (so ``python -m
-magdrake.models.anatomy.procedural`` runs cleanly); the I/O, inspection and
-centerline-extraction modules of this package are imported explicitly.
+These names are re-exported lazily (so ``python -m magdrake.models.anatomy.procedural`` runs
+cleanly); the I/O, inspection and centerline-extraction modules of this package are imported
+explicitly.
 """
 
-_EXPORTS = (
-    "ANATOMY_NAMES",
-    "Anatomy",
-    "AorticArchParams",
-    "Branch",
-    "BronchialTreeParams",
-    "EntryPoint",
-    "StomachParams",
-    "Target",
-    "VascularPhantomParams",
-    "bundled_anatomy_dir",
-    "default_params",
-    "generate",
-    "generate_and_write",
-    "load_bundled_anatomy",
-    "read_anatomy",
-    "write_anatomy",
-)
+_EXPORTS = {
+    "ANATOMY_NAMES": "params",
+    "AorticArchParams": "params",
+    "BronchialTreeParams": "params",
+    "StomachParams": "params",
+    "VascularPhantomParams": "params",
+    "default_params": "params",
+    "Anatomy": "data_model",
+    "Branch": "data_model",
+    "EntryPoint": "data_model",
+    "Target": "data_model",
+    "bundled_anatomy_dir": "anatomy_files",
+    "load_bundled_anatomy": "anatomy_files",
+    "read_anatomy": "anatomy_files",
+    "write_anatomy": "anatomy_files",
+    "generate": "procedural",
+    "generate_and_write": "procedural",
+}
 
-__all__ = list(_EXPORTS)
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name):
     if name in _EXPORTS:
-        from . import procedural
+        from . import anatomy_files, data_model, params, procedural
 
-        return getattr(procedural, name)
+        modules = {"params": params, "data_model": data_model, "anatomy_files": anatomy_files, "procedural": procedural}
+        return getattr(modules[_EXPORTS[name]], name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -19,17 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import (
-    DEFAULT_SIZE_LIMITS_M,
-    SURFACE_EXTENSIONS,
-    VOLUME_EXTENSIONS,
-    interior_vertex_mask,
-    load_surface,
-    load_volume,
-    problematic_simplices,
-    tet_boundary_faces,
-    tet_signed_volumes,
-)
+from .io import DEFAULT_SIZE_LIMITS_M, SURFACE_EXTENSIONS, VOLUME_EXTENSIONS, load_surface
+from .tet_mesh import interior_vertex_mask, problematic_simplices, tet_boundary_faces, tet_signed_volumes
+from .volume_io import load_volume
 from .mesh_queries import boundary_loops, count_components, edge_face_counts, winding_consistent
 
 __all__ = [

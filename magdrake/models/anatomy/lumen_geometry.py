@@ -206,7 +206,7 @@ class LumenGeometry:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_anatomy(cls, anatomy, X_WA=None, *, spacing: float = 0.002, **kw) -> "LumenGeometry":
-        """Lumen of an :class:`~magdrake.models.anatomy.procedural.Anatomy` posed at ``X_WA``.
+        """Lumen of an :class:`~magdrake.models.anatomy.data_model.Anatomy` posed at ``X_WA``.
 
         Branch polylines are resampled to ``spacing`` (the chord sagitta s^2/(8 R) is 0.014 mm
         for 2 mm on the arch's 35 mm radius); open branch ends are extended straight by 1.5 r past

@@ -1,417 +1,16 @@
-"""Inverse actuation: currents or arm joints for a desired field / force / torque (paper III.C).
-
-Two allocators, both pure numpy/scipy and stateless between calls (warm start = current state):
-
-* :class:`ElectromagnetAllocator` -- stationary coils, linear in the currents (eqs. 9, 16-17, 34):
-  ``y = A I``, ``A = M(m) B_bar``, solved as the bounded, weighted, optionally regularised least
-  squares  ``min ||W (A I - y*)||^2 + lam ||I||^2  s.t. |I_j| <= I_max,j``  (scipy ``lsq_linear``,
-  BVLS). The reference used an unconstrained pseudo-inverse (eq. 34) and asked for ~50 kA per coil;
-  here the currents respect their limits and saturation, rank and conditioning are reported.
-* :class:`PermanentMagnetAllocator` -- permanent magnets carried by arms (eqs. 4-5, 25, 27-30, 33):
-  the nonlinear map ``y(q)`` is linearised analytically, ``J = sum_k (dy/dxi_k) J_arm,k`` with the
-  magnet pose twist ``xi_k = [dtheta; dp]``, and one damped least-squares step
-  ``dq = (J^T W J + lam^2 I)^-1 J^T W (y* - y)`` is taken per control tick, with adaptive damping,
-  a joint-increment (speed) limit and joint position limits (active set).
-
-Row weights W = diag(w)^2 make the rows commensurate: heading rows are in radians (weight
-``heading_weight`` per rad), field rows are divided by ``field_ref`` (T), torque rows by
-``torque_ref`` (N m; default |m_r| field_ref) and force rows by ``force_ref`` (N; default
-|m_r| gradient_ref). A weighted residual of 0.01 therefore means "1 % of the reference scale".
-
-Target blocks (modes are block names joined by "_"): "field" b (T), "bhat" unit field direction
-(open-loop heading, eq. 25; PM only), "torque" tau = m x b (eq. 14), "force" f = grad(m.b)
-(eqs. 12-13). E.g. "field_force" = [b*; f*] (eq. 27 with a field magnitude), "torque" (eq. 34).
-"""
+"""Joint increments for arm-carried permanent magnets: one damped least-squares step per control
+tick on the analytically linearised map y(q) (see :mod:`magdrake.models.allocation`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
-from .constants import MU0_4PI
-from .dipole import dipole_field_and_gradient, dipoles_field_and_gradient
-from .field_ops import force_matrix, gradient_to_g5, torque_matrix
-from .pid import orientation_error
-
-__all__ = [
-    "ElectromagnetAllocator",
-    "CurrentAllocation",
-    "PermanentMagnetAllocator",
-    "ArmAllocation",
-    "dipole_field_hessian",
-    "magnet_pose_jacobian",
-    "FIELD_REF",
-    "GRADIENT_REF",
-]
-
-#: Default field scale for row weighting, T.
-FIELD_REF = 0.01
-#: Default gradient scale, T/m (force scale = |m_r| GRADIENT_REF).
-GRADIENT_REF = 0.1
-
-_BLOCK_DIM = {"field": 3, "bhat": 3, "torque": 3, "force": 3}
-_BLOCK_DOF = {"field": 3, "bhat": 2, "torque": 2, "force": 3}  # torque = m x b is normal to m
-
-
-def _parse_mode(mode, allowed):
-    if not isinstance(mode, str):
-        raise ValueError(f"mode must be a string such as 'field_force', got {mode!r}")
-    blocks = tuple(mode.split("_"))
-    if not blocks or any(b not in allowed for b in blocks) or len(set(blocks)) != len(blocks):
-        raise ValueError(f"mode must join distinct blocks from {sorted(allowed)} with '_' "
-                         f"(e.g. 'field_force', 'torque'), got {mode!r}")
-    return blocks
-
-
-def _vec3(x, name):
-    v = np.asarray(x, dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be a finite (3,) vector, got {np.shape(x)}")
-    return v
-
-
-def _rows3(x, name, n=None):
-    a = np.asarray(x, dtype=float)
-    if a.ndim == 1:
-        a = a.reshape(1, -1)
-    if a.ndim != 2 or a.shape[1] != 3 or (n is not None and a.shape[0] != n):
-        want = f"({n}, 3)" if n is not None else "(N, 3)"
-        raise ValueError(f"{name} must have shape {want}, got {np.shape(x)}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
-    return a
-
-
-def _block_weights(blocks, moment_norm, heading_weight, field_ref, torque_ref, force_ref, gradient_ref):
-    w = []
-    for b in blocks:
-        if b == "bhat":
-            w.append(heading_weight)
-        elif b == "field":
-            w.append(1.0 / field_ref)
-        elif b == "torque":
-            ref = torque_ref if torque_ref is not None else moment_norm * field_ref
-            w.append(1.0 / ref)
-        elif b == "force":
-            ref = force_ref if force_ref is not None else moment_norm * gradient_ref
-            w.append(1.0 / ref)
-    return np.repeat(np.array(w, dtype=float), 3)
-
-
-def _positive(x, name, allow_none=False):
-    if x is None and allow_none:
-        return None
-    if not (np.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {x}")
-    return float(x)
-
-
-# ==============================================================================================
-# Electromagnets
-
-
-@dataclass
-class CurrentAllocation:
-    """Result of :meth:`ElectromagnetAllocator.solve` (all arrays are copies)."""
-
-    currents: np.ndarray  # (n,) A
-    mode: str
-    target: np.ndarray  # y* (rows,)
-    achieved: np.ndarray  # A I (rows,)
-    residual: np.ndarray  # achieved - target
-    residual_norm: float  # |A I - y*| in mixed units (use the weighted one to compare)
-    relative_residual: float  # |A I - y*| / |y*| (0 if both zero, inf if only y* = 0)
-    weighted_residual_norm: float  # |W (A I - y*)|
-    weighted_relative_residual: float  # |W (A I - y*)| / |W y*|
-    feasible: bool  # target met within limits (weighted relative residual <= feasibility_rtol)
-    saturated: np.ndarray  # (n,) bool: current at a bound
-    saturated_indices: List[int]
-    rank: int  # numerical rank of W A (SVD, relative tolerance)
-    n_targets: int  # rows of A
-    task_dof: int  # independent target components (torque blocks count 2: tau = m x b is normal to m)
-    singular_values: np.ndarray  # of W A
-    condition_number: float  # sigma_1 / sigma_r, r = min(task_dof, n) (inf if sigma_r = 0)
-    unconstrained_currents: np.ndarray  # what the unbounded (pseudo-inverse) solution would ask
-    peak_current_ratio: float  # max_j |I_unconstrained,j| / I_max,j
-    matrix: np.ndarray  # A = M(m) B_bar (rows, n)
-    weights: np.ndarray  # row weights w (W = diag(w))
-    regularization: float
-    events: List[str] = field(default_factory=list)
-
-
-class ElectromagnetAllocator:
-    """Bounded weighted least-squares current allocation for stationary electromagnets.
-
-    Parameters
-    ----------
-    current_limits : scalar or (n,) positive bounds I_max (A); |I_j| <= I_max,j.
-    mode : "field_force" (y* = [b*; f*], b* = field vector = direction * magnitude), "torque_force"
-        ([tau*; f*], eq. 34 generalised), "torque" (eq. 34), "field", "force", or other
-        "_"-joined combinations of field/torque/force.
-    regularization : lam >= 0 in (weighted residual)^2 per A^2. lam = 0: exact least squares; when
-        the unbounded optimum is inside the limits the minimum-norm solution (pseudo-inverse on
-        the numerical rank) is returned, otherwise BVLS gives the bounded optimum.
-    field_ref, gradient_ref, torque_ref, force_ref, weights : row scaling (see module docstring);
-        ``weights`` (rows,) overrides all of them.
-    rank_rtol : singular values below rank_rtol * sigma_max do not count towards the rank.
-    feasibility_rtol : weighted relative residual below which a request counts as met.
-    condition_warning : condition number above which an event is reported.
-    axial_weight : relative weight (0, 1] of the field and force components along the robot
-        moment m.  1 (default): every row as given.  Below 1, each field/force block is solved in
-        the frame [m_hat, e1, e2] with its m_hat row scaled by ``axial_weight``: the components that
-        neither turn the magnet nor push it sideways (the field along m, which only keeps the
-        magnet on the stable side, and the force along m, e.g. along a catheter's axis) give way
-        first when the limits do not allow the whole request.  A torque block has no m_hat
-        component (tau = m x b), so it is unchanged.
-    """
-
-    def __init__(self, current_limits, mode: str = "field_force", regularization: float = 0.0,
-                 field_ref: float = FIELD_REF, gradient_ref: float = GRADIENT_REF,
-                 torque_ref: Optional[float] = None, force_ref: Optional[float] = None, weights=None,
-                 rank_rtol: float = 1e-9, feasibility_rtol: float = 1e-6, condition_warning: float = 1e6,
-                 axial_weight: float = 1.0):
-        lim = np.atleast_1d(np.asarray(current_limits, dtype=float))
-        if lim.ndim != 1 or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
-            raise ValueError(f"current_limits must be positive finite (scalar or (n,)), got {current_limits}")
-        self.current_limits = lim
-        self.mode = mode
-        self.blocks = _parse_mode(mode, ("field", "torque", "force"))
-        if not (np.isfinite(regularization) and regularization >= 0):
-            raise ValueError(f"regularization must be >= 0, got {regularization}")
-        self.regularization = float(regularization)
-        self.field_ref = _positive(field_ref, "field_ref")
-        self.gradient_ref = _positive(gradient_ref, "gradient_ref")
-        self.torque_ref = _positive(torque_ref, "torque_ref", True)
-        self.force_ref = _positive(force_ref, "force_ref", True)
-        n_rows = 3 * len(self.blocks)
-        if weights is not None:
-            w = np.asarray(weights, dtype=float)
-            if w.shape != (n_rows,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-                raise ValueError(f"weights must be positive with shape ({n_rows},) for mode {mode!r}, got {w.shape}")
-            weights = w
-        self.weights = weights
-        self.rank_rtol = float(rank_rtol)
-        self.feasibility_rtol = float(feasibility_rtol)
-        self.condition_warning = float(condition_warning)
-        if not (np.isfinite(axial_weight) and 0 < axial_weight <= 1):
-            raise ValueError(f"axial_weight must be in (0, 1], got {axial_weight!r}")
-        if weights is not None and axial_weight != 1.0:
-            raise ValueError("give either weights (rows in the world frame) or axial_weight, not both")
-        self.axial_weight = float(axial_weight)
-
-    @property
-    def n_targets(self) -> int:
-        return 3 * len(self.blocks)
-
-    def _axial_frame(self, m):
-        """Row rotation Q (rows, rows) into [m_hat, e1, e2] per field/force block (identity for a
-        torque block), and the matching extra row scale (rows,); (None, None) when axial_weight = 1."""
-        if self.axial_weight == 1.0:
-            return None, None
-        mh = m / np.linalg.norm(m)
-        e1 = np.cross(mh, [1.0, 0.0, 0.0] if abs(mh[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        F = np.array([mh, e1, np.cross(mh, e1)])
-        Q = np.zeros((self.n_targets, self.n_targets))
-        scale = np.ones(self.n_targets)
-        for k, b in enumerate(self.blocks):
-            r = slice(3 * k, 3 * k + 3)
-            if b == "torque":
-                Q[r, r] = np.eye(3)
-            else:
-                Q[r, r] = F
-                scale[3 * k] = self.axial_weight
-        return Q, scale
-
-    @property
-    def task_dof(self) -> int:
-        """Independent target components: 3 per field/force block, 2 per torque block."""
-        return sum(_BLOCK_DOF[b] for b in self.blocks)
-
-    def wrench_map(self, moment):
-        """M(m) (rows, 8) mapping [b; g] to the target rows (eqs. 17, 28)."""
-        m = _vec3(moment, "moment")
-        M = np.zeros((self.n_targets, 8))
-        for k, b in enumerate(self.blocks):
-            r = slice(3 * k, 3 * k + 3)
-            if b == "field":
-                M[r, :3] = np.eye(3)
-            elif b == "torque":
-                M[r, :3] = torque_matrix(m)
-            else:
-                M[r, 3:] = force_matrix(m)
-        return M
-
-    def row_weights(self, moment):
-        """Row weights w (rows,) for robot moment m."""
-        if self.weights is not None:
-            return self.weights.copy()
-        return _block_weights(self.blocks, float(np.linalg.norm(moment)), 1.0, self.field_ref,
-                              self.torque_ref, self.force_ref, self.gradient_ref)
-
-    def solve(self, B_bar, moment, target) -> CurrentAllocation:
-        """Currents for target y* given the per-ampere actuation matrix B_bar (8, n) at the robot.
-
-        B_bar columns are [b_j; g_j] per ampere (eq. 9, g per eq. 7); moment is the robot's m_r (3,).
-        """
-        Bb = np.asarray(B_bar, dtype=float)
-        if Bb.ndim != 2 or Bb.shape[0] != 8 or not np.all(np.isfinite(Bb)):
-            raise ValueError(f"B_bar must be a finite (8, n) matrix, got shape {Bb.shape}")
-        n = Bb.shape[1]
-        lim = self.current_limits
-        if lim.shape[0] == 1:
-            lim = np.full(n, lim[0])
-        if lim.shape[0] != n:
-            raise ValueError(f"current_limits has {lim.shape[0]} entries but B_bar has {n} columns")
-        m = _vec3(moment, "moment")
-        y = np.asarray(target, dtype=float)
-        if y.shape != (self.n_targets,) or not np.all(np.isfinite(y)):
-            raise ValueError(f"target must be a finite ({self.n_targets},) vector for mode {self.mode!r}, got {y.shape}")
-        if np.linalg.norm(m) == 0 and any(b in ("torque", "force") for b in self.blocks):
-            raise ValueError("moment must be non-zero for torque or force targets")
-        A = self.wrench_map(m) @ Bb
-        w = self.row_weights(m)
-        Q, scale = self._axial_frame(m)
-        if Q is None:
-            Aw = w[:, None] * A
-            yw = w * y
-        else:  # rows in the [m_hat, e1, e2] frame (w is uniform within a block, so Q commutes with it)
-            Aw = (w * scale)[:, None] * (Q @ A)
-            yw = (w * scale) * (Q @ y)
-        lam = self.regularization
-        U, s, Vt = np.linalg.svd(Aw, full_matrices=False)
-        smax = s[0] if s.size else 0.0
-        rank = int(np.sum(s > self.rank_rtol * smax)) if smax > 0 else 0
-        r_dof = min(self.task_dof, n)
-        cond = float(smax / s[r_dof - 1]) if r_dof > 0 and s[r_dof - 1] > 0 else float("inf")
-        # unbounded optimum (regularised, or minimum-norm on the numerical rank)
-        uty = U.T @ yw
-        if lam > 0:
-            I_u = Vt.T @ (s / (s**2 + lam) * uty)
-        else:
-            inv = np.zeros_like(s)
-            inv[:rank] = 1.0 / s[:rank]
-            I_u = Vt.T @ (inv * uty)
-        tol = 1e-12
-        if np.all(np.abs(I_u) <= lim * (1 + tol)):
-            I = np.clip(I_u, -lim, lim)
-        else:
-            if lam > 0:
-                C = np.vstack([Aw, np.sqrt(lam) * np.eye(n)])
-                d = np.concatenate([yw, np.zeros(n)])
-            else:
-                C, d = Aw, yw
-            res = lsq_linear(C, d, bounds=(-lim, lim), method="bvls", tol=1e-12, max_iter=max(100, 20 * n))
-            I = np.clip(res.x, -lim, lim)
-        achieved = A @ I
-        r = achieved - y
-        rn = float(np.linalg.norm(r))
-        yn = float(np.linalg.norm(y))
-        wr = float(np.linalg.norm(w * r)) if Q is None else float(np.linalg.norm((w * scale) * (Q @ r)))
-        wy = float(np.linalg.norm(yw))
-        rel = rn / yn if yn > 0 else (0.0 if rn == 0 else float("inf"))
-        wrel = wr / wy if wy > 0 else (0.0 if wr == 0 else float("inf"))
-        feasible = wrel <= self.feasibility_rtol
-        sat = np.abs(I) >= lim * (1 - 1e-9)
-        peak = float(np.max(np.abs(I_u) / lim)) if n else 0.0
-        events = []
-        if np.any(sat):
-            events.append(f"current saturation: coils {np.flatnonzero(sat).tolist()} at their limits "
-                          f"(unconstrained solution would need {peak:.3g} x the limit)")
-        if rank < self.task_dof:
-            events.append(f"rank deficient: rank {rank} < {self.task_dof} independent targets (mode {self.mode})")
-        if cond > self.condition_warning:
-            events.append(f"ill-conditioned actuation: condition number {cond:.3g}")
-        if not feasible:
-            events.append(f"target not met: weighted relative residual {wrel:.3g}")
-        return CurrentAllocation(
-            currents=I, mode=self.mode, target=y.copy(), achieved=achieved, residual=r,
-            residual_norm=rn, relative_residual=rel, weighted_residual_norm=wr,
-            weighted_relative_residual=wrel, feasible=bool(feasible), saturated=sat,
-            saturated_indices=np.flatnonzero(sat).tolist(), rank=rank, n_targets=self.n_targets,
-            task_dof=self.task_dof,
-            singular_values=s, condition_number=cond, unconstrained_currents=I_u,
-            peak_current_ratio=peak, matrix=A, weights=w, regularization=lam, events=events)
-
-    __call__ = solve
-
-
-# ==============================================================================================
-# Permanent magnets on arms
-
-
-def dipole_field_hessian(moment, source_position, points):
-    """Second spatial derivatives of the dipole field (derivative of eq. 5), analytic.
-
-    H[k, i, j, l] = d^2 B_i / dx_j dx_l at point k (fully symmetric in i, j, l), with c = mu0/4pi,
-    r = x - p, rho = |r|, mr = m . r:
-      H_ijl = 3c/rho^5 (m_i d_jl + m_j d_il + m_l d_ij)
-              - 15c/rho^7 [m_i r_j r_l + m_j r_i r_l + m_l r_i r_j + mr (d_ij r_l + d_il r_j + d_jl r_i)]
-              + 105c mr r_i r_j r_l / rho^9.
-    Returns (N, 3, 3, 3) in T/m^2.
-    """
-    m = _vec3(moment, "moment")
-    p = _vec3(source_position, "source_position")
-    x = _rows3(points, "points")
-    return _hessian(m, p, x)
-
-
-def _hessian(m, p, x):
-    """``dipole_field_hessian`` on validated inputs.  With the index-symmetric part
-    P_ijl = a1 m_i d_jl - a2 (m_i r_j r_l + mr r_i d_jl) (symmetric in j, l), the formula above is
-    H_ijl = P_ijl + P_jil + P_lij + a3 r_i r_j r_l."""
-    r = x - p
-    rho2 = np.einsum("ij,ij->i", r, r)
-    if np.any(rho2 < 1e-24):
-        raise ValueError("dipole_field_hessian is singular at the source position")
-    mr = r @ m
-    c = MU0_4PI
-    inv2 = 1.0 / rho2
-    a1 = 3 * c * inv2 * inv2 * np.sqrt(inv2)  # 3c / rho^5
-    a2 = 5 * a1 * inv2  # 15c / rho^7
-    a3 = 7 * a2 * mr * inv2  # 105 c mr / rho^9
-    rr = r[:, :, None] * r[:, None, :]  # (N, 3, 3)
-    P = -a2[:, None, None, None] * (m[None, :, None, None] * rr[:, None, :, :]
-                                    + (mr[:, None] * r)[:, :, None, None] * _I3[None, None])
-    P += a1[:, None, None, None] * (m[:, None, None] * _I3[None])[None]
-    H = P + P.transpose(0, 2, 1, 3) + P.transpose(0, 2, 3, 1)
-    H += (a3[:, None] * r)[:, :, None, None] * rr[:, None, :, :]
-    return H
-
-
-_I3 = np.eye(3)
-# e_l x m = _CROSS_E[l] @ m (rows of the rotation generators)
-_CROSS_E = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
-                     [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
-                     [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])
-
-
-def magnet_pose_jacobian(magnet_position, magnet_moment, points):
-    """Field, gradient and their derivatives wrt the magnet pose twist xi = [dtheta; dp].
-
-    A small rotation dtheta of the magnet changes its moment by dm = dtheta x m (linear in m);
-    a translation dp moves r = x - p by -dp. Hence (c = mu0/4pi, B_m(r) = c (3 r^ r^T - I)/|r|^3):
-      db/dtheta = -B_m(r) S(m),   db/dp = -G,
-      dG/dtheta_l = G(r; e_l x m),   dG_ij/dp_l = -H_ijl.
-    Returns b (N, 3), G (N, 3, 3), db (N, 3, 6), dG (N, 3, 3, 6).
-    """
-    p = _vec3(magnet_position, "magnet_position")
-    m = _vec3(magnet_moment, "magnet_moment")
-    x = _rows3(points, "points")
-    # m and the three rotated moments e_l x m, all at p: one vectorised dipole evaluation.
-    moments = np.vstack([m[None], _CROSS_E @ m])
-    Bs, Gs = dipoles_field_and_gradient(moments, np.broadcast_to(p, (4, 3)), x)
-    b, G = Bs[0], Gs[0]
-    N = x.shape[0]
-    db = np.empty((N, 3, 6))
-    dG = np.empty((N, 3, 3, 6))
-    db[:, :, :3] = np.moveaxis(Bs[1:], 0, -1)
-    dG[:, :, :, :3] = np.moveaxis(Gs[1:], 0, -1)
-    db[:, :, 3:] = -G
-    dG[:, :, :, 3:] = -_hessian(m, p, x)
-    return b, G, db, dG
+from ..field_ops import force_matrix, gradient_to_g5, torque_matrix
+from ..pid import orientation_error
+from .magnet_pose import magnet_pose_jacobian
+from .targets import BLOCK_DOF, FIELD_REF, GRADIENT_REF, block_weights, parse_mode, positive, rows3
 
 
 @dataclass
@@ -486,12 +85,12 @@ class PermanentMagnetAllocator:
         if not (np.isfinite(min_magnet_distance) and min_magnet_distance >= 0):
             raise ValueError(f"min_magnet_distance must be >= 0 (m), got {min_magnet_distance}")
         self.min_magnet_distance = float(min_magnet_distance)
-        self.separation_ref = _positive(separation_ref, "separation_ref")
+        self.separation_ref = positive(separation_ref, "separation_ref")
         self.posture = None if posture is None else np.asarray(posture, dtype=float)
         if not (np.isfinite(posture_gain) and 0.0 <= posture_gain <= 1.0):
             raise ValueError(f"posture_gain must be in [0, 1], got {posture_gain}")
         self.posture_gain = float(posture_gain)
-        self.blocks = _parse_mode(mode, ("bhat", "field", "torque", "force"))
+        self.blocks = parse_mode(mode, ("bhat", "field", "torque", "force"))
         if "bhat" in self.blocks and "field" in self.blocks:
             raise ValueError("mode must not contain both 'bhat' and 'field'")
         self.joint_lower = None if joint_lower is None else np.asarray(joint_lower, dtype=float)
@@ -508,16 +107,16 @@ class PermanentMagnetAllocator:
                 raise ValueError(f"{name} must be >= 0, got {v}")
         self.damping_max = float(damping_max)
         self.damping_min = float(damping_min)
-        self.singular_threshold = _positive(singular_threshold, "singular_threshold")
+        self.singular_threshold = positive(singular_threshold, "singular_threshold")
         if not (np.isfinite(manipulability_threshold) and manipulability_threshold >= 0):
             raise ValueError(f"manipulability_threshold must be >= 0, got {manipulability_threshold}")
         self.manipulability_threshold = float(manipulability_threshold)
-        self.heading_weight = _positive(heading_weight, "heading_weight")
-        self.field_ref = _positive(field_ref, "field_ref")
-        self.gradient_ref = _positive(gradient_ref, "gradient_ref")
-        self.torque_ref = _positive(torque_ref, "torque_ref", True)
-        self.force_ref = _positive(force_ref, "force_ref", True)
-        self.tolerance = _positive(tolerance, "tolerance")
+        self.heading_weight = positive(heading_weight, "heading_weight")
+        self.field_ref = positive(field_ref, "field_ref")
+        self.gradient_ref = positive(gradient_ref, "gradient_ref")
+        self.torque_ref = positive(torque_ref, "torque_ref", True)
+        self.force_ref = positive(force_ref, "force_ref", True)
+        self.tolerance = positive(tolerance, "tolerance")
         self.arm_joints = None if arm_joints is None else [np.asarray(a, dtype=int) for a in arm_joints]
 
     @property
@@ -533,12 +132,12 @@ class PermanentMagnetAllocator:
         For bhat rows y = b/|b| and dy = (I - b^ b^^T)/|b| db; torque rows S(m_r) b; force rows
         M_G(m_r) g (eq. 13) with g from eq. 7.
         """
-        pa = _rows3(magnet_positions, "magnet_positions")
+        pa = rows3(magnet_positions, "magnet_positions")
         K = pa.shape[0]
-        ma = _rows3(magnet_moments, "magnet_moments", K)
-        pr = _rows3(robot_positions, "robot_positions")
+        ma = rows3(magnet_moments, "magnet_moments", K)
+        pr = rows3(robot_positions, "robot_positions")
         R = pr.shape[0]
-        mr = _rows3(robot_moments, "robot_moments", R)
+        mr = rows3(robot_moments, "robot_moments", R)
         b = np.zeros((R, 3))
         G = np.zeros((R, 3, 3))
         db = np.zeros((R, 3, 6 * K))
@@ -576,8 +175,8 @@ class PermanentMagnetAllocator:
         return y, J, b, G
 
     def _weights(self, robot_moments):
-        mr = _rows3(robot_moments, "robot_moments")
-        return np.concatenate([_block_weights(self.blocks, float(np.linalg.norm(m)), self.heading_weight,
+        mr = rows3(robot_moments, "robot_moments")
+        return np.concatenate([block_weights(self.blocks, float(np.linalg.norm(m)), self.heading_weight,
                                               self.field_ref, self.torque_ref, self.force_ref,
                                               self.gradient_ref) for m in mr])
 
@@ -706,7 +305,7 @@ class PermanentMagnetAllocator:
         J = sum(Jxi[:, 6 * k:6 * k + 6] @ Ja[k] for k in range(K))
         Jw = w[:, None] * J
         ew = w * e
-        task_dof = R * sum(_BLOCK_DOF[b] for b in self.blocks)
+        task_dof = R * sum(BLOCK_DOF[b] for b in self.blocks)
         events = []
         sep_rows, sep_err = self._separation_rows(magnet_positions, Ja, K)
         if sep_rows is not None:

@@ -7,6 +7,8 @@ inside functions (a lazy import still ties the two modules together).  Layers:
 * plant (``magdrake.plant``): MultibodyPlant builders; imports only models.
 * config (the scenario dataclasses, their fields and their loader): imports neither plant nor
   systems (nor the builders above them).
+
+And no module is over MAX_MODULE_LINES lines, but the single-algorithm ones in LONG_MODULES.
 """
 from __future__ import annotations
 

@@ -21,7 +21,8 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from scipy.integrate import quad
 
-from magdrake.models.anatomy.procedural import Anatomy, Branch, EntryPoint
+from magdrake.builders.anatomy_contact import connect_anatomy_contact
+from magdrake.models.anatomy.data_model import Anatomy, Branch, EntryPoint
 from magdrake.models.anatomy.sdf import smooth_min
 from magdrake.models.rod import RodParameters
 from magdrake.plant.anatomy_contact import (
@@ -147,7 +148,7 @@ def test_smooth_min_weights_match_generator_and_finite_differences():
 
 def test_procedural_arch_lumen_mesh_on_zero_level():
     """The generator's lumen mesh (marching cubes of its own SDF) lies on phi = 0 of our union."""
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 
     a = load_bundled_anatomy("aortic_arch")
     g = LumenGeometry.from_anatomy(a)
@@ -316,7 +317,7 @@ def push_through_bent_tube(method, *, dt, distance=0.02, mass_scale=1.0, materia
     xs = [desired_state(plant, h, insertion_position=q, insertion_velocity=v) for q in (0.0, distance)]
     src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, T], np.column_stack(xs))))
     builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(h.model_instance))
-    contact.connect(builder)
+    connect_anatomy_contact(builder, contact)
     sim = Simulator(builder.Build())
     ctx = plant.GetMyContextFromRoot(sim.get_mutable_context())
     sheath = SheathLock(h, an.entry_points["inlet"].position, an.entry_points["inlet"].direction)
@@ -375,7 +376,7 @@ def test_add_anatomy_contact_arguments():
 
 def push_into_arch_wall(method, *, tilt_deg=20.0, distance=0.045, dt=2e-3):
     """Rod entering the aortic arch's descending aorta tilted by ``tilt_deg``: it meets the wall."""
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
 
     an = load_bundled_anatomy("aortic_arch")
     p = RodParameters(length=0.08, outer_diameter=1.5e-3, inner_diameter=1.0e-3, youngs_modulus=120e6,

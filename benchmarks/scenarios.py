@@ -1,58 +1,102 @@
-"""Real-time factor of the bundled scenarios, headless, side by side in one run.
+"""Real-time factor of the bundled scenarios against their Drake-only bound, headless, in one run.
 
-Usage: python benchmarks/scenarios.py [--duration S] [NAME ...]
+Usage: python benchmarks/scenarios.py [--duration S] [--repeat N] [--no-bound] [NAME ...]
 
-For each scenario: the simulated duration (a --duration override, default 5 s), the plant time
-step, the wall time of the simulation loop (excluding the diagram build), the real-time factor
-RTF (simulated time / simulation wall time), RTFcpu (simulated time / process CPU time of the
-loop: steadier when other jobs share the machine) and the run status.  Goal (issue 3): >= 5x
-real time for the capsule scenarios on the 2-core CI machine; the ``goal`` column says whether a
-capsule scenario meets it.  ``benchmarks/step_breakdown.py`` shows where a step's time goes and
-the Drake-only bound (the RTF if the Python systems cost nothing).
+For each scenario (default: every bundled one), side by side in one process:
+
+* ``RTFcpu``: simulated time / process CPU time of the simulation loop (``Simulator.AdvanceTo``;
+  the issue-16 measure, steadier than wall time when other jobs share the machine);
+* ``RTF``: simulated time / wall time of the loop;
+* ``bound``: the Drake-only bound of ``benchmarks/step_breakdown.py`` (the RTF if every Python
+  system cost nothing: simulated time / Drake's wall time in an instrumented run of the same
+  scenario; the low end of that script's range) and ``ratio`` = RTF / bound = Drake's share of
+  a step (issue 16 goal: >= 0.75, i.e. Python at most 25 % of a step);
+* ``build s``: the runner's ``build_time_s`` (diagram build, initial conditions, Initialize);
+* ``first s``: start to first step: loading the scenario file + ``build s`` + one plant step
+  (the loop's mean wall time per step).  The process's import time (pydrake, magdrake) is printed
+  once above the table; a fresh ``magdrake run`` pays it too.
+* ``goal``: the issue-16 RTFcpu goal of the scenario and whether it is met.
+
+``--no-bound`` skips the instrumented run (half the time; ratio not printed).  ``--repeat`` keeps
+the fastest plain and instrumented run per scenario.
 """
 from __future__ import annotations
 
-import argparse
-import tempfile
-from pathlib import Path
+import time
 
-from magdrake.runner import run_scenario
-from magdrake.scenario_io import bundled_scenarios, load_scenario
+_T_IMPORT0 = time.perf_counter()
 
-try:  # the scenario lists and the CPU clock around Simulator.AdvanceTo, shared with step_breakdown.py
-    from bench_common import CAPSULE_SCENARIOS, ROD_SCENARIOS, CpuClock
-except ImportError:  # pragma: no cover - run from elsewhere
-    from benchmarks.bench_common import CAPSULE_SCENARIOS, ROD_SCENARIOS, CpuClock
+import argparse  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-GOAL_RTF = 5.0
+from magdrake.runner import run_scenario  # noqa: E402
+from magdrake.scenario import ContinuumRobot  # noqa: E402
+from magdrake.scenario_io import bundled_scenarios, load_scenario  # noqa: E402
+
+try:  # the CPU clock around Simulator.AdvanceTo and the instrumented run of step_breakdown.py
+    from bench_common import DEFAULT_GOAL, RTF_GOALS, CpuClock
+    from step_breakdown import measure
+except ImportError:  # pragma: no cover - imported as benchmarks.scenarios
+    from benchmarks.bench_common import DEFAULT_GOAL, RTF_GOALS, CpuClock
+    from benchmarks.step_breakdown import measure
+
+_T_IMPORT = time.perf_counter() - _T_IMPORT0
+
+
+def plain_run(name: str, duration: float, tmp: Path) -> dict:
+    """One uninstrumented run: metrics plus ``load_s`` and ``simulate_cpu_time_s``."""
+    t0 = time.perf_counter()
+    s = load_scenario(name, [f"simulation.duration={duration}"])
+    load_s = time.perf_counter() - t0
+    with CpuClock() as clock:
+        m = run_scenario(s, tmp / name)
+    m["load_s"] = load_s
+    m["simulate_cpu_time_s"] = clock.cpu
+    m["time_step_s"] = s.plant_config.time_step
+    m["segments"] = ",".join(str(r.n_segments) for r in s.robots if isinstance(r, ContinuumRobot)) or "-"
+    return m
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("names", nargs="*", help="scenarios (default: the capsule, then the continuum-robot scenarios)")
-    ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per scenario")
+    ap.add_argument("names", nargs="*", help="scenarios (default: every bundled scenario)")
+    ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per scenario")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per scenario (fastest kept)")
+    ap.add_argument("--no-bound", action="store_true", help="skip the instrumented run (no bound, no ratio)")
     args = ap.parse_args(argv)
-    names = args.names or [n for n in CAPSULE_SCENARIOS + ROD_SCENARIOS if n in bundled_scenarios()]
-    print(f"{'scenario':32s} {'sim s':>6s} {'step ms':>8s} {'segments':>8s} {'wall s':>8s} {'RTF':>7s} "
-          f"{'RTFcpu':>7s} {'goal':>5s}  status")
+    names = args.names or sorted(bundled_scenarios())
+    print(f"imports (pydrake, magdrake): {_T_IMPORT:.2f} s")
+    print(f"{'scenario':30s} {'sim s':>5s} {'step':>4s} {'segs':>4s} {'RTFcpu':>6s} {'RTF':>6s} {'bound':>6s} "
+          f"{'ratio':>5s} {'build':>6s} {'first':>6s} {'goal':>9s}  status")
+    print(f"{'':30s} {'':>5s} {'ms':>4s} {'':>4s} {'':>6s} {'':>6s} {'':>6s} {'':>5s} {'s':>6s} {'s':>6s}")
     with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
         for name in names:
-            s = load_scenario(name, [f"simulation.duration={args.duration}"])
-            if CpuClock is not None:
-                with CpuClock() as clock:
-                    m = run_scenario(s, Path(tmp) / name)
-                rtf_cpu = m["sim_time_s"] / clock.cpu if clock.cpu > 0 else float("nan")
-            else:
-                m = run_scenario(s, Path(tmp) / name)
-                rtf_cpu = float("nan")
-            from magdrake.scenario import ContinuumRobot
-
-            segs = ",".join(str(r.n_segments) for r in s.robots if isinstance(r, ContinuumRobot)) or "-"
-            rtf = m["realtime_factor"] or 0.0
-            goal = ("met" if rtf >= GOAL_RTF else "no") if name in CAPSULE_SCENARIOS else "-"
-            print(f"{name:32s} {m['sim_time_s']:6.2f} {1e3 * s.plant_config.time_step:8.2f} {segs:>8s} "
-                  f"{m.get('simulate_wall_time_s', float('nan')):8.2f} {rtf:7.2f} {rtf_cpu:7.2f} {goal:>5s}  "
-                  f"{m['status']}", flush=True)
+            best = None
+            for _ in range(args.repeat):
+                m = plain_run(name, args.duration, tmp)
+                if best is None or m["simulate_cpu_time_s"] < best["simulate_cpu_time_s"]:
+                    best = m
+            m = best
+            sim = m["sim_time_s"]
+            cpu = m["simulate_cpu_time_s"]
+            rtf_cpu = sim / cpu if cpu > 0 else float("nan")
+            rtf = m["realtime_factor"] or float("nan")
+            steps = max(round(sim / m["time_step_s"]), 1)
+            first = m["load_s"] + m.get("build_time_s", float("nan")) + m.get("simulate_wall_time_s", 0.0) / steps
+            bound = ratio = float("nan")
+            if not args.no_bound:
+                r = measure(name, args.duration, args.repeat)
+                bound = r["bound"]
+                ratio = r["drake"] / r["wall"] if r["wall"] > 0 else float("nan")
+                if best.get("simulate_wall_time_s") and r["wall"] < best["simulate_wall_time_s"]:
+                    rtf = r["rtf"]  # the fastest plain run of the two
+            g = RTF_GOALS.get(name, DEFAULT_GOAL)
+            goal = "-" if g is None else f"{g:g} {'met' if rtf_cpu >= g else 'no'}"
+            print(f"{name:30s} {sim:5.2f} {1e3 * m['time_step_s']:4.1f} {m['segments']:>4s} {rtf_cpu:6.2f} "
+                  f"{rtf:6.2f} {bound:6.2f} {ratio:5.2f} {m.get('build_time_s', float('nan')):6.2f} "
+                  f"{first:6.2f} {goal:>9s}  {m['status']}", flush=True)
     return 0
 
 

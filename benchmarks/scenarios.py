@@ -7,10 +7,12 @@ For each scenario (default: every bundled one), side by side in one process:
 * ``RTFcpu``: simulated time / process CPU time of the simulation loop (``Simulator.AdvanceTo``;
   the issue-16 measure, steadier than wall time when other jobs share the machine);
 * ``RTF``: simulated time / wall time of the loop;
-* ``bound``: the Drake-only bound of ``benchmarks/step_breakdown.py`` (the RTF if every Python
-  system cost nothing: simulated time / Drake's wall time in an instrumented run of the same
-  scenario; the low end of that script's range) and ``ratio`` = RTF / bound = Drake's share of
-  a step (issue 16 goal: >= 0.75, i.e. Python at most 25 % of a step);
+* ``ratio``: Drake's share of a step, from the instrumented run of ``benchmarks/step_breakdown.py``
+  (Drake = instrumented wall - Python self time of every callback and ``InputPort.Eval``, the
+  low end of that script's bound), as a share of that same run's wall time, so that load from
+  other jobs scales both alike (issue 16 goal: >= 0.75, i.e. Python at most 25 % of a step);
+* ``bound``: the Drake-only bound in CPU terms, RTFcpu / ratio (the RTFcpu if every Python
+  system cost nothing); ``RTFcpu / bound`` is the ratio;
 * ``build s``: the runner's ``build_time_s`` (diagram build, initial conditions, Initialize);
 * ``first s``: start to first step: loading the scenario file + ``build s`` + one plant step
   (the loop's mean wall time per step).  The process's import time (pydrake, magdrake) is printed
@@ -88,8 +90,8 @@ def main(argv=None) -> int:
             bound = ratio = float("nan")
             if not args.no_bound:
                 r = measure(name, args.duration, args.repeat)
-                bound = r["bound"]
-                ratio = r["drake"] / r["wall"] if r["wall"] > 0 else float("nan")
+                ratio = r["drake"] / r["wall_inst"] if r["wall_inst"] > 0 else float("nan")
+                bound = rtf_cpu / ratio if ratio > 0 else float("inf")
                 if best.get("simulate_wall_time_s") and r["wall"] < best["simulate_wall_time_s"]:
                     rtf = r["rtf"]  # the fastest plain run of the two
             g = RTF_GOALS.get(name, DEFAULT_GOAL)

@@ -402,3 +402,29 @@ def test_sampled_pose_is_the_tracked_magnet_at_the_sample_instant():
     np.testing.assert_allclose(v[3:], R[:, 2], atol=1e-15)
     with pytest.raises(ValueError, match="tracked_magnet"):
         MagneticSensorArray(arr, magnets=[mag], tracked_magnet=1)
+
+
+def test_stationary_sources_at_the_sensors_are_precomputed_and_exact():
+    """Fixed coils (a saturating core included) and a fixed magnet: the sensor array's actuator
+    field, from per-ampere fields computed once at construction, equals the sources' own
+    per-call evaluation to the last bit and magpylib for the magnet; a sensor on a point source
+    still reads NaN."""
+    from magdrake.models.field_sources import DipoleSource
+
+    sat = Electromagnet(center=[-0.2, 0.05, 0.04], axis=[0.0, 1.0, 0.0], radius=0.02, turns=300,
+                        core="ferrous", core_gain=5.0, saturation_current=8.0, model="loop")
+    coils = CoilSetSource("coils", [make_coil_source().coils[0], sat], limits=[35.0, 35.0], input_names=["c0", "c1"])
+    magnet = DipoleSource(name="pm", moment_S=np.array([0.0, 0.3, 1.0]), position=np.array([0.05, -0.3, 0.02]))
+    arr = SensorArray(grid_positions(3, 3, 0.1), noise_std=0.0, sample_rate=RATE)
+    sa = MagneticSensorArray(arr, [], [SourceBinding(coils), SourceBinding(magnet)])
+    for u in ([3.0, -12.0], [0.0, 20.0], [-7.5, 1.0]):
+        _, b_act = sa.fields([RigidTransform()], {"coils": np.array(u)})
+        want = coils.evaluate(arr.positions, np.array(u))[0] + magnet.evaluate(arr.positions)[0]
+        assert np.array_equal(b_act, want)
+    b_pm = magpy.misc.Dipole(moment=magnet.moment_S, position=magnet.position).getB(arr.positions)
+    _, b0 = sa.fields([RigidTransform()], {"coils": np.zeros(2)})
+    assert np.allclose(b0, b_pm, rtol=1e-9, atol=0)
+    on_source = DipoleSource(name="pm2", position=arr.positions[4])
+    sa2 = MagneticSensorArray(arr, [], [SourceBinding(on_source)])
+    _, b = sa2.fields([RigidTransform()], {})
+    assert np.all(np.isnan(b[4])) and np.all(np.isfinite(np.delete(b, 4, axis=0)))

@@ -19,7 +19,7 @@ import numpy as np
 
 from .dipole import dipole_field_and_gradient
 
-__all__ = ["FieldSource", "DipoleSource", "LinearCurrentSource", "superpose"]
+__all__ = ["FieldSource", "DipoleSource", "LinearCurrentSource", "FixedPointField", "superpose"]
 
 
 class FieldSource:
@@ -145,6 +145,35 @@ class LinearCurrentSource(FieldSource):
         u = np.zeros(self.n_inputs) if u is None else np.asarray(u, dtype=float).reshape(self.n_inputs)
         Bu, Gu = self.per_unit(points)
         return np.einsum("knc,n->kc", Bu, u), np.einsum("knij,n->kij", Gu, u)
+
+    def fixed_point_field(self, points) -> "FixedPointField":
+        """The field at fixed ``points`` (N, 3) as a function of the command: the per-ampere
+        fields (N, n, 3) are evaluated once (the geometry is constant), each call is then one
+        product, with no gradient.  Equal to ``evaluate(points, u)[0]`` to the last bit (the same
+        per-ampere columns, the same contraction, the source's ``current_law`` when it has one)."""
+        Bu, _ = self.per_unit(np.atleast_2d(np.asarray(points, dtype=float)))
+        return FixedPointField(np.ascontiguousarray(Bu), self.n_inputs, getattr(self, "current_law", None))
+
+
+class FixedPointField:
+    """``B(u)`` (N, 3) at fixed points from constant per-ampere fields ``Bu`` (N, n, 3) T/A
+    (see :meth:`LinearCurrentSource.fixed_point_field`); ``law`` maps commands to the effective
+    currents (None: linear)."""
+
+    def __init__(self, Bu: np.ndarray, n_inputs: int, law=None):
+        self.Bu = np.asarray(Bu, dtype=float)
+        self.Bu.setflags(write=False)
+        self.n_inputs = int(n_inputs)
+        self._law = law
+
+    def __call__(self, u=None) -> np.ndarray:
+        if u is None:
+            u = np.zeros(self.n_inputs)
+        elif self._law is not None:
+            u = self._law(u)
+        else:
+            u = np.asarray(u, dtype=float).reshape(self.n_inputs)
+        return np.einsum("knc,n->kc", self.Bu, u)
 
 
 def superpose(contributions):

@@ -48,6 +48,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from ..models.dipole import dipole_field
+from ..models.field_sources import DipoleSource, LinearCurrentSource
 from ..models.tracking.sensors import SensorArray
 from .magnetic_wrench import declare_command_ports
 from .magnetic_wrench import RobotMagnet, SourceBinding
@@ -124,6 +125,10 @@ class MagneticSensorArray(LeafSystem):
         for k, mag in enumerate(self._magnets):
             if np.asarray(mag.moment_B, float).shape != (3,):
                 raise ValueError(f"magnets[{k}].moment_B must have shape (3,)")
+        # Stationary sources seen by the stationary sensors: the per-ampere field at the sensors
+        # (a current-driven source) or the field itself (a fixed magnet) is constant, computed
+        # here once from the fixed geometry instead of at every sample (and without gradients).
+        self._fixed = [self._fixed_field(sb, sensors.positions) for sb in self._sources]
         names = [sb.source.name for sb in self._sources]
         if len(set(names)) != len(names):
             raise ValueError(f"sources must have distinct names, got {names}")
@@ -195,6 +200,24 @@ class MagneticSensorArray(LeafSystem):
         return context.get_abstract_state(self._state).get_value()
 
     # ------------------------------------------------------------------ physics
+    @staticmethod
+    def _fixed_field(sb: SourceBinding, S: np.ndarray):
+        """For a stationary source: a function ``u -> B (n, 3)`` at the sensors, built once; None
+        for a body-carried source, or when a sensor sits at a source point (the per-sample
+        path then reads NaN at that sensor)."""
+        if sb.body_index is not None or getattr(sb.source, "moving", False):
+            return None
+        try:
+            if isinstance(sb.source, LinearCurrentSource):
+                return sb.source.fixed_point_field(S)
+            if isinstance(sb.source, DipoleSource):
+                b = np.array(sb.source.evaluate(S)[0], float)
+                b.setflags(write=False)
+                return lambda u, b=b: b
+        except ValueError:
+            return None
+        return None
+
     def fields(self, poses, commands) -> tuple[np.ndarray, np.ndarray]:
         """World-frame ``(magnet field, actuator field)`` (n, 3) T at the sensors for body poses
         (list of RigidTransform) and source commands ``{name: u}``."""
@@ -206,8 +229,11 @@ class MagneticSensorArray(LeafSystem):
             p = X.translation() + R @ np.asarray(mag.p_BM, float)
             b_mag += _dipole_field_safe(R @ np.asarray(mag.moment_B, float), p, S)
         b_act = np.zeros_like(S)
-        for sb in self._sources:
+        for sb, fixed in zip(self._sources, self._fixed):
             u = commands.get(sb.source.name)
+            if fixed is not None:
+                b_act += fixed(u)
+                continue
             R_WS, p_WS = sb.world_pose(poses)
             try:
                 b, _ = sb.source.evaluate(S, u, R_WS, p_WS)

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv  # chi2.ppf's own formula, without importing scipy.stats (seconds)
 
 from .measurement import (
     MagnetOnRobotModel,
@@ -72,8 +72,19 @@ __all__ = [
 
 @lru_cache(maxsize=512)
 def chi2_threshold(probability: float, dof: int) -> float:
-    """``chi2.ppf(probability, dof)`` (cached); NaN for ``dof <= 0``."""
-    return float(chi2.ppf(probability, dof)) if dof > 0 else float("nan")
+    """``chi2.ppf(probability, dof)`` (cached); NaN for ``dof <= 0``.
+
+    Computed as scipy.stats.chi2's ``_ppf`` does, 2 gammaincinv(dof / 2, p), with ``ppf``'s own
+    ends (0 at p = 0, inf at p = 1, NaN outside [0, 1]): importing scipy.stats costs seconds
+    of start-up."""
+    p = float(probability)
+    if dof <= 0 or not 0.0 <= p <= 1.0:
+        return float("nan")
+    if p == 0.0:
+        return 0.0
+    if p == 1.0:
+        return float("inf")
+    return float(2.0 * gammaincinv(dof / 2.0, p))
 
 
 def direction_rate_matrix(m_hat):

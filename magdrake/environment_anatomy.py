@@ -10,12 +10,15 @@ the plant by :func:`magdrake.builders.anatomy.add_environment_anatomy`.
 from __future__ import annotations
 
 import functools
+import json
 from pathlib import Path
 
 import numpy as np
 
 from .models.anatomy import io as mesh_io
-from .models.anatomy.procedural import ANATOMY_NAMES, Anatomy, bundled_anatomy_dir, load_bundled_anatomy
+from .models.cache import cached_arrays, file_stamp
+from .models.anatomy.procedural import (ANATOMY_NAMES, Anatomy, anatomy_mesh_files, bundled_anatomy_dir,
+                                        read_anatomy, read_anatomy_meshes)
 
 __all__ = ["SPECIAL", "CONTACT_METHODS", "resolve_mesh_file", "load_environment_anatomy", "check_environment",
            "contact_method", "bundled_anatomy_names", "bundled_target_names", "is_mesh_name"]
@@ -79,7 +82,28 @@ def _scaled(a: Anatomy, s: float) -> Anatomy:
 def _load_cached(anatomy: str, volume: str, unit: str, scale: float, soft: bool, refine: bool,
                  mtimes: tuple) -> Anatomy:
     if anatomy in ANATOMY_NAMES:
-        return _scaled(load_bundled_anatomy(anatomy), scale * mesh_io.unit_factor(unit))
+        # The parsed text meshes come from the on-disk cache (magdrake.cache) when their files
+        # are unchanged: the same arrays, seconds sooner.
+        d = bundled_anatomy_dir()
+        meshes = cached_arrays("anatomy", [anatomy] + [file_stamp(f) for f in anatomy_mesh_files(d, anatomy)],
+                               lambda: read_anatomy_meshes(d, anatomy))
+        return _scaled(read_anatomy(d, anatomy, meshes), scale * mesh_io.unit_factor(unit))
+    names = [anatomy] + ([volume] if volume else [])
+    compute = functools.partial(_mesh_file_arrays, anatomy, volume, unit, scale, soft, refine)
+    try:
+        stamps = [file_stamp(resolve_mesh_file(n)) for n in names]
+    except OSError:  # a missing file: the loaders raise the error that names it
+        got = compute()
+    else:
+        got = cached_arrays("anatomy_file", ["mesh_file", stamps, unit, scale, soft, refine], compute)
+    info = json.loads(str(got["info"]))
+    return Anatomy(name=resolve_mesh_file(anatomy).stem, params={}, wall_vertices=got["wall_v"],
+                   wall_faces=got["wall_f"], lumen_vertices=np.zeros((0, 3)), lumen_faces=np.zeros((0, 3), np.int64),
+                   tet_vertices=got["tet_v"], tets=got["tets"], branches=[], targets={}, entry_points={}, info=info)
+
+
+def _mesh_file_arrays(anatomy: str, volume: str, unit: str, scale: float, soft: bool, refine: bool) -> dict:
+    """The arrays (and the info dict as JSON) of an anatomy given as mesh files."""
     path = resolve_mesh_file(anatomy)
     wall_v = wall_f = tet_v = tets = np.zeros((0, 3))
     info: dict = {"source": str(path)}
@@ -102,10 +126,9 @@ def _load_cached(anatomy: str, volume: str, unit: str, scale: float, soft: bool,
             remap = -np.ones(len(tet_v), np.int64)
             remap[used] = np.arange(len(used))
             wall_v, wall_f = tet_v[used], remap[wall_f]
-    return Anatomy(name=path.stem, params={}, wall_vertices=wall_v, wall_faces=np.asarray(wall_f, np.int64),
-                   lumen_vertices=np.zeros((0, 3)), lumen_faces=np.zeros((0, 3), np.int64),
-                   tet_vertices=np.asarray(tet_v, float).reshape(-1, 3), tets=np.asarray(tets, np.int64).reshape(-1, 4),
-                   branches=[], targets={}, entry_points={}, info=info)
+    return dict(wall_v=np.asarray(wall_v, float).reshape(-1, 3), wall_f=np.asarray(wall_f, np.int64).reshape(-1, 3),
+                tet_v=np.asarray(tet_v, float).reshape(-1, 3), tets=np.asarray(tets, np.int64).reshape(-1, 4),
+                info=np.array(json.dumps(info)))
 
 
 def load_environment_anatomy(env) -> Anatomy | None:

@@ -1,6 +1,8 @@
 """Issue 16 (real time): start-up shortcuts and caches give the same values as the slow path."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.stats import chi2  # the independent reference (the package avoids importing scipy.stats)
@@ -18,3 +20,71 @@ def test_chi2_threshold_equals_scipy_stats(p, dof):
 
 def test_chi2_threshold_edges():
     assert np.isnan(chi2_threshold(0.9, 0)) and np.isnan(chi2_threshold(1.5, 3))
+
+
+# ------------------------------------------------------------------ magdrake.cache
+def test_cache_roundtrip_keys_disable_and_bound(tmp_path, monkeypatch):
+    from magdrake.models import cache
+
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path / "c"))
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"a": np.arange(5.0) / 3.0, "b": np.array("text")}
+
+    st = {}
+    a1 = cache.cached_arrays("t", ["x", 1], compute, stats=st)
+    assert not st["hit"] and st["path"].parent.parent == tmp_path / "c"
+    a2 = cache.cached_arrays("t", ["x", 1], compute, stats=st)
+    assert st["hit"] and len(calls) == 1
+    assert np.array_equal(a1["a"], a2["a"]) and a2["a"].tobytes() == (np.arange(5.0) / 3.0).tobytes()
+    assert str(a2["b"]) == "text"
+    cache.cached_arrays("t", ["x", 2], compute)  # another key: computed
+    assert len(calls) == 2
+    # a corrupt entry is dropped and recomputed
+    st["path"].write_bytes(b"not a zip")
+    cache.cached_arrays("t", ["x", 1], compute, stats=st)
+    assert not st["hit"] and len(calls) == 3
+    # disabled: always computed, nothing stored
+    monkeypatch.setenv("MAGDRAKE_CACHE", "0")
+    cache.cached_arrays("t", ["y"], compute, stats=st)
+    assert st["path"] is None and not (tmp_path / "c" / "t").joinpath("x").exists()
+    monkeypatch.delenv("MAGDRAKE_CACHE")
+    # size bound: the least recently used entries go
+    monkeypatch.setenv("MAGDRAKE_CACHE_MAX_MB", "0.003")  # 3 kB: room for about one 2.4 kB entry
+    big = lambda: {"z": np.zeros(300)}  # noqa: E731
+    cache.cached_arrays("t", ["big", 1], big)
+    cache.cached_arrays("t", ["big", 2], big)
+    left = list((tmp_path / "c").glob("*/*.npz"))
+    assert sum(p.stat().st_size for p in left) <= 3000 and len(left) >= 1
+    monkeypatch.setenv("MAGDRAKE_CACHE_MAX_MB", "lots")
+    with pytest.raises(ValueError, match="MAGDRAKE_CACHE_MAX_MB"):
+        cache.max_bytes()
+
+
+def test_cache_location_defaults(monkeypatch, tmp_path):
+    from magdrake.models import cache
+
+    monkeypatch.delenv("MAGDRAKE_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert cache.cache_dir() == tmp_path / "magdrake"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert cache.cache_dir() == Path.home() / ".cache" / "magdrake"
+
+
+def test_cached_bundled_anatomy_equals_the_parsed_files(tmp_path, monkeypatch):
+    """A warm load of a bundled anatomy gives the same arrays as parsing its text files."""
+    from magdrake import environment_anatomy as ea
+    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.scenario import EnvironmentConfig
+
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path))
+    ref = load_bundled_anatomy("vascular_phantom")
+    for _ in range(2):  # cold, then warm (from the .npz)
+        ea._load_cached.cache_clear()
+        a = ea.load_environment_anatomy(EnvironmentConfig(anatomy="vascular_phantom"))
+        for k in ("wall_vertices", "wall_faces", "lumen_vertices", "lumen_faces", "tet_vertices", "tets"):
+            assert np.array_equal(getattr(a, k), getattr(ref, k)), k
+        assert [b.points.tolist() for b in a.branches] == [b.points.tolist() for b in ref.branches]
+    assert len(list(tmp_path.glob("anatomy/*.npz"))) == 1

@@ -824,16 +824,34 @@ def _read_vtk(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return pts, cells[:, 1:]
 
 
-def read_anatomy(directory, name: str) -> Anatomy:
-    """Read an anatomy written by :func:`write_anatomy` from ``directory``."""
+def anatomy_mesh_files(directory, name: str) -> list[Path]:
+    """The text files :func:`read_anatomy_meshes` parses (for a cache key)."""
+    d = Path(directory)
+    _check_name(name)
+    return [d / f"{name}_wall.obj", d / f"{name}_lumen.obj", d / f"{name}_tissue.vtk", d / f"{name}_centerline.csv"]
+
+
+def read_anatomy_meshes(directory, name: str) -> dict:
+    """The arrays of an anatomy written by :func:`write_anatomy` (the slow part of reading it:
+    text meshes): wall_v, wall_f, lumen_v, lumen_f, tet_v, tets, centerline."""
+    wall, lumen, tissue, centerline = anatomy_mesh_files(directory, name)
+    wv, wf = _read_obj(wall)
+    lv, lf = _read_obj(lumen)
+    tv, tt = _read_vtk(tissue)
+    table = np.loadtxt(centerline, delimiter=",", skiprows=1).reshape(-1, 5)
+    return dict(wall_v=wv, wall_f=wf, lumen_v=lv, lumen_f=lf, tet_v=tv, tets=tt, centerline=table)
+
+
+def read_anatomy(directory, name: str, meshes: dict | None = None) -> Anatomy:
+    """Read an anatomy written by :func:`write_anatomy` from ``directory`` (``meshes``: the
+    arrays of :func:`read_anatomy_meshes` when the caller has them already, e.g. cached)."""
     d = Path(directory)
     _check_name(name)
     with open(d / f"{name}_meta.json") as fh:
         meta = json.load(fh)
-    wv, wf = _read_obj(d / f"{name}_wall.obj")
-    lv, lf = _read_obj(d / f"{name}_lumen.obj")
-    tv, tt = _read_vtk(d / f"{name}_tissue.vtk")
-    table = np.loadtxt(d / f"{name}_centerline.csv", delimiter=",", skiprows=1).reshape(-1, 5)
+    a = read_anatomy_meshes(d, name) if meshes is None else meshes
+    wv, wf, lv, lf = a["wall_v"], a["wall_f"], a["lumen_v"], a["lumen_f"]
+    tv, tt, table = a["tet_v"], a["tets"], a["centerline"]
     branches = []
     for b in meta["branches"]:
         rows = table[table[:, 4].astype(int) == b["id"]]

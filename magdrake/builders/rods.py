@@ -592,8 +592,15 @@ def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
     q = np.linspace(0.0, q_end, int(np.ceil(q_end / dq)) + 1)
     s = np.clip(q - q_ref, 0.0, path.total_length)
     weighted = dict(force_scale=rc.statics_force_scale, tol=1e-4) if rc.statics_force_scale > 0 else {}
-    F, tau, ok, heading = tip_wrench_table(p0, t0, path.position_at_arclength(s), path.tangent_at_arclength(s), q,
-                                           float(h.params.bending_rigidity), with_tangents=True, **weighted)
+    from ..models import rod_statics
+    from ..models.cache import cached_arrays, source_stamp
+
+    P, T, EI = path.position_at_arclength(s), path.tangent_at_arclength(s), float(h.params.bending_rigidity)
+    # The table depends only on these inputs and the solver's code: cached on disk (magdrake.models.cache).
+    got = cached_arrays("rod_statics", [source_stamp(rod_statics), p0, t0, P, T, q, EI, weighted],
+                        lambda: dict(zip(("F", "tau", "ok", "heading"),
+                                         tip_wrench_table(p0, t0, P, T, q, EI, with_tangents=True, **weighted))))
+    F, tau, ok, heading = got["F"], got["tau"], got["ok"].astype(bool), got["heading"]
     if not np.all(ok):
         import warnings
 

@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["cache_dir", "cache_enabled", "max_bytes", "entry_key", "cached_arrays", "file_stamp", "clear"]
+__all__ = ["cache_dir", "cache_enabled", "max_bytes", "entry_key", "cached_arrays", "file_stamp", "source_stamp", "clear"]
 
 FORMAT = 1
 DEFAULT_MAX_MB = 512.0
@@ -65,6 +65,16 @@ def file_stamp(path) -> list:
     p = Path(path).resolve()
     st = p.stat()
     return [str(p), int(st.st_size), int(st.st_mtime_ns)]
+
+
+def source_stamp(*modules) -> list:
+    """SHA-256 of the source files of ``modules`` (module objects): a key part that changes when
+    the code computing an entry does."""
+    out = []
+    for m in modules:
+        f = getattr(m, "__file__", None)
+        out.append(hashlib.sha256(Path(f).read_bytes()).hexdigest() if f else getattr(m, "__name__", str(m)))
+    return out
 
 
 def entry_key(kind: str, parts) -> str:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,8 @@ __all__ = ["SPECIAL", "CONTACT_METHODS", "resolve_mesh_file", "load_environment_
 SPECIAL = ("none", "floor")
 CONTACT_METHODS = ("auto", "hydroelastic_tissue", "hydroelastic_wall", "wall_boxes")
 _MESH_EXTENSIONS = mesh_io.SURFACE_EXTENSIONS + mesh_io.VOLUME_EXTENSIONS
+#: Build-stage log lines (logging.INFO, logger "magdrake.build"): attach a handler to show them.
+BUILD_LOG = logging.getLogger("magdrake.build")
 
 
 def resolve_mesh_file(name: str) -> Path:
@@ -85,8 +89,11 @@ def _load_cached(anatomy: str, volume: str, unit: str, scale: float, soft: bool,
         # The parsed text meshes come from the on-disk cache (magdrake.cache) when their files
         # are unchanged: the same arrays, seconds sooner.
         d = bundled_anatomy_dir()
+        t0, st = time.perf_counter(), {}
         meshes = cached_arrays("anatomy", [anatomy] + [file_stamp(f) for f in anatomy_mesh_files(d, anatomy)],
-                               lambda: read_anatomy_meshes(d, anatomy))
+                               lambda: read_anatomy_meshes(d, anatomy), stats=st)
+        BUILD_LOG.info("anatomy %s: meshes %s in %.2f s", anatomy, "read from the cache" if st["hit"] else "parsed",
+                       time.perf_counter() - t0)
         return _scaled(read_anatomy(d, anatomy, meshes), scale * mesh_io.unit_factor(unit))
     names = [anatomy] + ([volume] if volume else [])
     compute = functools.partial(_mesh_file_arrays, anatomy, volume, unit, scale, soft, refine)

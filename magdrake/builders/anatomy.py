@@ -147,8 +147,15 @@ def add_environment_anatomy(plant, scene_graph, env, *, rods: dict, capsules: di
         body = plant.AddRigidBody(f"anatomy_{anat.name}", inst, M)
         plant.SetDefaultFloatingBaseBodyPose(body, X_WA)
     robots = list(rods.values()) + list(capsules.values())
+    import logging
+    import time
+
+    log, clock = logging.getLogger("magdrake.build"), time.perf_counter()
+    log.info("anatomy %s: adding its %s contact geometry (%d tets, %d wall triangles)...", anat.name, method,
+             len(anat.tets), len(anat.wall_faces))
     contact = add_anatomy_contact(plant, scene_graph, anat, method=method, robots=robots, X_WA=X_WA, material=m,
                                   body=body)
+    log.info("anatomy %s: contact geometry added in %.2f s", anat.name, time.perf_counter() - clock)
     setup = EnvironmentSetup(anatomy=anat, X_WA=X_WA, contact=contact, method=method, body=body,
                              geometry_ids=list(contact.geometry_ids))
     # Visual: the wall surface, translucent.

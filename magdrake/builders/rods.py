@@ -597,9 +597,17 @@ def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
 
     P, T, EI = path.position_at_arclength(s), path.tangent_at_arclength(s), float(h.params.bending_rigidity)
     # The table depends only on these inputs and the solver's code: cached on disk (magdrake.models.cache).
+    import logging
+    import time
+
+    clock, st = time.perf_counter(), {}
     got = cached_arrays("rod_statics", [source_stamp(rod_statics), p0, t0, P, T, q, EI, weighted],
                         lambda: dict(zip(("F", "tau", "ok", "heading"),
-                                         tip_wrench_table(p0, t0, P, T, q, EI, with_tangents=True, **weighted))))
+                                         tip_wrench_table(p0, t0, P, T, q, EI, with_tangents=True, **weighted))),
+                        stats=st)
+    logging.getLogger("magdrake.build").info("%s: statics feed-forward table (%d insertions) %s in %.2f s",
+                                             getattr(h, "name", "rod"), len(q),
+                                             "read from the cache" if st["hit"] else "solved", time.perf_counter() - clock)
     F, tau, ok, heading = got["F"], got["tau"], got["ok"].astype(bool), got["heading"]
     if not np.all(ok):
         import warnings

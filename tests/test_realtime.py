@@ -116,3 +116,19 @@ def test_cached_statics_table_equals_the_solve(tmp_path, monkeypatch):
     h.params.bending_rigidity = 3e-5
     _statics_table(rc, h, path, 0.0, dq=5e-3)
     assert len(list(tmp_path.glob("rod_statics/*.npz"))) == 2
+
+
+def test_cached_wall_pieces_equal_the_ray_casts(tmp_path, monkeypatch):
+    from magdrake.systems.lumen_contact import LumenGeometry
+
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path))
+    s = np.linspace(0.0, 0.03, 16)
+    g = LumenGeometry([(np.column_stack([s, 0.002 * np.sin(60 * s), 0 * s]), np.full(16, 0.004))])
+    ref = g.compute_wall_pieces(spacing=0.004, sectors=8)
+    for _ in range(2):
+        w = g.wall_pieces(spacing=0.004, sectors=8)
+        for k in ("box_centres", "box_rotations", "box_sizes", "sphere_centres", "sphere_radii"):
+            assert np.array_equal(getattr(w, k), getattr(ref, k)), k
+    assert len(list(tmp_path.glob("wall_pieces/*.npz"))) == 1
+    g.wall_pieces(spacing=0.005, sectors=8)
+    assert len(list(tmp_path.glob("wall_pieces/*.npz"))) == 2

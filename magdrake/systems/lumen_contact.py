@@ -50,6 +50,7 @@ is scaled up (docs/contact.md).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -476,6 +477,28 @@ class LumenGeometry:
     def wall_pieces(self, *, spacing: float = 0.004, sectors: int = 16, thickness: float = 0.003,
                     overlap: float = 0.05, width_overlap: float = 0.5, max_obliquity: float = 2.0,
                     refine: int = 3, junction_sphere_radius: float | None = 0.002) -> "WallPieces":
+        """Convex wall pieces (:meth:`compute_wall_pieces`), from the on-disk start-up cache
+        (:mod:`magdrake.models.cache`) when the same geometry, options and code made them before:
+        the same arrays, without the ray casts (seconds to tens of seconds per anatomy)."""
+        from ..models.cache import cached_arrays, source_stamp
+
+        kw = dict(spacing=spacing, sectors=sectors, thickness=thickness, overlap=overlap, width_overlap=width_overlap,
+                  max_obliquity=max_obliquity, refine=refine, junction_sphere_radius=junction_sphere_radius)
+        geometry = [[p for p in b] for b in self.branches] + [self.blends, [[np.asarray(o[0], float),
+                    np.asarray(o[1], float), float(o[2])] for o in self.openings], self.cell_size,
+                    self.band_inside, self.band_outside, self.opening_reach]
+        names = ("box_centres", "box_rotations", "box_sizes", "sphere_centres", "sphere_radii")
+
+        def compute():
+            w = self.compute_wall_pieces(**kw)
+            return {k: getattr(w, k) for k in names}
+
+        got = cached_arrays("wall_pieces", [source_stamp(sys.modules[__name__]), geometry, kw], compute)
+        return WallPieces(*(got[k] for k in names))
+
+    def compute_wall_pieces(self, *, spacing: float = 0.004, sectors: int = 16, thickness: float = 0.003,
+                            overlap: float = 0.05, width_overlap: float = 0.5, max_obliquity: float = 2.0,
+                            refine: int = 3, junction_sphere_radius: float | None = 0.002) -> "WallPieces":
         """Convex wall pieces (boxes, and spheres at junctions) tangent to the lumen wall.
 
         For stations every ``spacing`` along each branch and ``sectors`` directions u around it, a

@@ -132,3 +132,24 @@ def test_cached_wall_pieces_equal_the_ray_casts(tmp_path, monkeypatch):
     assert len(list(tmp_path.glob("wall_pieces/*.npz"))) == 1
     g.wall_pieces(spacing=0.005, sectors=8)
     assert len(list(tmp_path.glob("wall_pieces/*.npz"))) == 2
+
+
+def test_rod_controller_state_copy_is_deep():
+    """The controller state's fast __deepcopy__ gives an independent copy equal to copy.deepcopy's."""
+    import copy
+
+    from magdrake.models.pid import PID
+    from magdrake.systems.rod.controller import _CtrlState
+
+    pid = PID(1.0, 0.5, 0.1, dim=3, derivative_tau=0.01, output_limit=100.0, integral_limit=50.0)
+    lat = PID(0.2, 0.0, 0.0, dim=3, derivative_tau=0.01)
+    for k in range(3):
+        pid.update(np.array([0.1, -0.2, 0.05 * k]), 0.005)
+    s = _CtrlState(pid, lat, np.ones(6), np.array([1.0, 0, 0]), np.zeros(5), {"currents": np.arange(3.0), "t0": 0.5})
+    a, b = copy.deepcopy(s), s.__class__.__deepcopy__(s, {})
+    for c in (a, b):
+        assert c.pid is not s.pid and c.backend["currents"] is not s.backend["currents"]
+    outs = [c.pid.update(np.array([0.3, 0.1, -0.1]), 0.005) for c in (a, b)]
+    assert np.array_equal(outs[0], outs[1])
+    assert np.array_equal(a.pid.integral, b.pid.integral) and not np.array_equal(b.pid.integral, s.pid.integral)
+    assert b.backend["t0"] == 0.5 and np.array_equal(b.backend["currents"], np.arange(3.0))

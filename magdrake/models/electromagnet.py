@@ -152,6 +152,8 @@ class Electromagnet:
         if self.saturation_current is None:
             return e / self.core_gain
         isat, g = self.saturation_current, self.core_gain
+        if e.ndim == 0:  # one current (the rod allocation's per-coil call): the same Newton in floats
+            return np.float64(self._current_for_effective_scalar(float(e), isat, g))
         # Start on the saturated branch if the request is beyond the core's (g - 1) I_sat share.
         i = np.where(np.abs(e) > g * isat, e - np.sign(e) * (g - 1.0) * isat, e / g)
         for _ in range(50):
@@ -159,6 +161,18 @@ class Electromagnet:
             step = r / self.differential_gain(i)
             i = i - step
             if np.all(np.abs(step) <= 1e-12 * (1.0 + np.abs(i))):
+                break
+        return i
+
+    @staticmethod
+    def _current_for_effective_scalar(e: float, isat: float, g: float) -> float:
+        i = e - math.copysign((g - 1.0) * isat, e) if abs(e) > g * isat else e / g
+        for _ in range(50):
+            r = i + (g - 1.0) * isat * math.tanh(i / isat) - e
+            x = abs(i / isat)
+            step = r / (1.0 + (g - 1.0) / math.cosh(x) ** 2 if x < 300.0 else 1.0)  # cosh^2 beyond 1e260: gain 1
+            i = i - step
+            if abs(step) <= 1e-12 * (1.0 + abs(i)):
                 break
         return i
 

@@ -17,6 +17,26 @@ from .ports import COMMAND_SIZE, TIP_STATE_SIZE
 __all__ = ["RodController"]
 
 
+def _copy_value(v, memo):
+    """A copy of an attribute value: arrays and tuples of arrays copied flat, immutable scalars
+    shared, anything else deep-copied."""
+    if isinstance(v, np.ndarray):
+        return v.copy()
+    if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer)):
+        return v
+    if isinstance(v, tuple) and all(isinstance(x, np.ndarray) for x in v):
+        return tuple(x.copy() for x in v)
+    return copy.deepcopy(v, memo)
+
+
+def _clone(obj, memo):
+    """Deep copy of a plain object (a PID) attribute by attribute, without copy.deepcopy's
+    generic machinery (Drake clones the controller's abstract state at every update)."""
+    c = object.__new__(type(obj))
+    c.__dict__.update({k: _copy_value(v, memo) for k, v in obj.__dict__.items()})
+    return c
+
+
 @dataclass
 class _CtrlState:
     pid: object
@@ -25,6 +45,10 @@ class _CtrlState:
     desired: np.ndarray
     diagnostics: np.ndarray
     backend: dict
+
+    def __deepcopy__(self, memo):
+        return _CtrlState(_clone(self.pid, memo), _clone(self.lateral, memo), self.targets.copy(), self.desired.copy(),
+                          self.diagnostics.copy(), {k: _copy_value(v, memo) for k, v in self.backend.items()})
 
 
 class RodController(LeafSystem):

@@ -13,8 +13,10 @@ For each scenario (default: every bundled one), side by side in one process:
   other jobs scales both alike (issue 16 goal: >= 0.75, i.e. Python at most 25 % of a step);
 * ``bound``: the Drake-only bound in CPU terms, RTFcpu / ratio (the RTFcpu if every Python
   system cost nothing); ``RTFcpu / bound`` is the ratio;
-* ``build s``: the runner's ``build_time_s`` (diagram build, initial conditions, Initialize);
-* ``first s``: start to first step: loading the scenario file + ``build s`` + one plant step
+* ``build s``: the runner's ``build_time_s`` (diagram build, initial conditions, Initialize) of
+  the first run of the scenario (a cold start-up cache, magdrake.models.cache, unless an earlier
+  scenario or run filled it) and ``build2`` that of the second (instrumented) run, warm;
+* ``first s``: start to first step, warm: loading the scenario file + ``build2`` + one plant step
   (the loop's mean wall time per step).  The process's import time (pydrake, magdrake) is printed
   once above the table; a fresh ``magdrake run`` pays it too.
 * ``goal``: the issue-16 RTFcpu goal of the scenario and whether it is met.
@@ -70,8 +72,8 @@ def main(argv=None) -> int:
     names = args.names or sorted(bundled_scenarios())
     print(f"imports (pydrake, magdrake): {_T_IMPORT:.2f} s")
     print(f"{'scenario':30s} {'sim s':>5s} {'step':>4s} {'segs':>4s} {'RTFcpu':>6s} {'RTF':>6s} {'bound':>6s} "
-          f"{'ratio':>5s} {'build':>6s} {'first':>6s} {'goal':>9s}  status")
-    print(f"{'':30s} {'':>5s} {'ms':>4s} {'':>4s} {'':>6s} {'':>6s} {'':>6s} {'':>5s} {'s':>6s} {'s':>6s}")
+          f"{'ratio':>5s} {'build':>6s} {'build2':>6s} {'first':>6s} {'goal':>9s}  status")
+    print(f"{'':30s} {'':>5s} {'ms':>4s} {'':>4s} {'':>6s} {'':>6s} {'':>6s} {'':>5s} {'s':>6s} {'s':>6s} {'s':>6s}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for name in names:
@@ -86,18 +88,21 @@ def main(argv=None) -> int:
             rtf_cpu = sim / cpu if cpu > 0 else float("nan")
             rtf = m["realtime_factor"] or float("nan")
             steps = max(round(sim / m["time_step_s"]), 1)
-            first = m["load_s"] + m.get("build_time_s", float("nan")) + m.get("simulate_wall_time_s", 0.0) / steps
-            bound = ratio = float("nan")
+            step_s = m.get("simulate_wall_time_s", 0.0) / steps
+            first = m["load_s"] + m.get("build_time_s", float("nan")) + step_s
+            bound = ratio = build2 = float("nan")
             if not args.no_bound:
                 r = measure(name, args.duration, args.repeat)
                 ratio = r["drake"] / r["wall_inst"] if r["wall_inst"] > 0 else float("nan")
                 bound = rtf_cpu / ratio if ratio > 0 else float("inf")
+                build2 = r["build_inst"]
+                first = m["load_s"] + build2 + step_s
                 if best.get("simulate_wall_time_s") and r["wall"] < best["simulate_wall_time_s"]:
                     rtf = r["rtf"]  # the fastest plain run of the two
             g = RTF_GOALS.get(name, DEFAULT_GOAL)
             goal = "-" if g is None else f"{g:g} {'met' if rtf_cpu >= g else 'no'}"
             print(f"{name:30s} {sim:5.2f} {1e3 * m['time_step_s']:4.1f} {m['segments']:>4s} {rtf_cpu:6.2f} "
-                  f"{rtf:6.2f} {bound:6.2f} {ratio:5.2f} {m.get('build_time_s', float('nan')):6.2f} "
+                  f"{rtf:6.2f} {bound:6.2f} {ratio:5.2f} {m.get('build_time_s', float('nan')):6.2f} {build2:6.2f} "
                   f"{first:6.2f} {goal:>9s}  {m['status']}", flush=True)
     return 0
 

@@ -248,7 +248,7 @@ def measure(name: str, duration: float, repeat: int = 1) -> dict:
                 rtf=best_plain["realtime_factor"], rtf_cpu=best_plain["sim_time_s"] / best_plain["simulate_cpu_time_s"],
                 wall_inst=wall_inst, drake=drake, python=py_plain,
                 by_sys=dict(by_sys), overhead=ovh, calls=dict(timers.calls), times=dict(timers.self_time),
-                status=best_plain["status"],
+                status=best_plain["status"], build_inst=mi.get("build_time_s", float("nan")),
                 bound=best_plain["sim_time_s"] / max(drake, 1e-12),
                 bound_hi=best_plain["sim_time_s"] / drake_lo if drake_lo > 0 else float("inf"))
 

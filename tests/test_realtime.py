@@ -97,7 +97,7 @@ def test_cached_statics_table_equals_the_solve(tmp_path, monkeypatch):
 
     from pydrake.math import RigidTransform
 
-    from magdrake.builders.rods import _statics_table
+    from magdrake.builders.rod_feedforward import statics_table
     from magdrake.models.rod_statics import tip_wrench_table
     from magdrake.models.trajectory import PathTrajectory
 
@@ -105,7 +105,7 @@ def test_cached_statics_table_equals_the_solve(tmp_path, monkeypatch):
     path = PathTrajectory([[0.1, 0, 0], [0.13, 0.004, 0], [0.16, 0.012, 0.002]], speed=0.01)
     rc = types.SimpleNamespace(introducer_length=0.1, statics_force_scale=0.0)
     h = types.SimpleNamespace(params=types.SimpleNamespace(length=0.1, bending_rigidity=2e-5), X_WEntry=RigidTransform())
-    tables = [_statics_table(rc, h, path, 0.0, dq=5e-3) for _ in range(2)]
+    tables = [statics_table(rc, h, path, 0.0, dq=5e-3) for _ in range(2)]
     assert len(list(tmp_path.glob("rod_statics/*.npz"))) == 1
     q, F, tau, heading = tables[0]
     s = np.clip(q, 0.0, path.total_length)
@@ -114,7 +114,7 @@ def test_cached_statics_table_equals_the_solve(tmp_path, monkeypatch):
     for t in tables:
         assert np.array_equal(t[1], F0) and np.array_equal(t[2], tau0) and np.array_equal(t[3], H0)
     h.params.bending_rigidity = 3e-5
-    _statics_table(rc, h, path, 0.0, dq=5e-3)
+    statics_table(rc, h, path, 0.0, dq=5e-3)
     assert len(list(tmp_path.glob("rod_statics/*.npz"))) == 2
 
 

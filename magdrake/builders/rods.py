@@ -38,6 +38,8 @@ from pydrake.math import RigidTransform
 from .. import scenario as sc
 from ..plant.capsule import contact_properties, pose_to_transform
 from ..systems.magnetic_wrench import RobotMagnet
+from .rod_feedforward import field_authority_check, field_authority_shortfall, statics_table
+from .rod_metrics import rod_metrics
 
 __all__ = [
     "RodSetup",
@@ -484,7 +486,7 @@ def _connect_controller(builder, station, scenario, setup, wiring, specs, *, cur
                 alloc = ElectromagnetAllocator(limits, mode=blocks(force), axial_weight=rc.axial_weight, **refs)
         backend = rcs.CurrentBackend(src, alloc, aname)
         if wiring.path is not None and hasattr(src, "field_magnitude_bound"):
-            _field_authority_check(src, aname, wiring.path, float(h.params.bending_rigidity), moment, events)
+            field_authority_check(src, aname, wiring.path, float(h.params.bending_rigidity), moment, events)
     else:
         backend, force = _arm_backend(scenario, rc, plant, arms[aname], aname, p0, m0, d0, steering, force, blocks,
                                       refs, events, wiring)
@@ -507,7 +509,7 @@ def _connect_controller(builder, station, scenario, setup, wiring, specs, *, cur
                            else 0.0), feedforward="curvature" if rc.feedforward == "none" else rc.feedforward,
         parallel_field=rc.parallel_field if torque_as_field else 0.0,
         lookahead=rc.lookahead if wiring.path is not None else 0.0,
-        statics_table=(_statics_table(rc, h, wiring.path, wiring.path_q_ref) if rc.feedforward == "statics"
+        statics_table=(statics_table(rc, h, wiring.path, wiring.path_q_ref) if rc.feedforward == "statics"
                        else None)))
     ctrl.set_name(f"{n}_controller")
     wiring.controller = ctrl
@@ -538,83 +540,6 @@ def _connect_controller(builder, station, scenario, setup, wiring, specs, *, cur
         if sp.name == n:
             sp.insertion_mode = mode
     return specs
-
-
-def field_authority_shortfall(src, path, bending_rigidity: float, moment: float, ds: float = 2e-3):
-    """Where the path asks for more field than the coils can give: (s m, needed T, bound T) at the
-    worst point, or None.  Needed: E I kappa(s) / |m|, the field normal to the tip magnet whose
-    torque bends the tube to the path's curvature; bound: sum_j |B_j(p(s), I_max,j)|, the most
-    field any currents within the limits can give (triangle inequality).  A necessary condition."""
-    n = max(int(np.ceil(path.total_length / ds)), 2)
-    s = np.linspace(ds, path.total_length - ds, n) if path.total_length > 2 * ds else np.array([0.5 * path.total_length])
-    h = min(ds, 0.5 * float(s[0]))
-    if h <= 0 or moment <= 0:
-        return None
-    kappa = np.linalg.norm(path.tangent_at_arclength(s + h) - path.tangent_at_arclength(s - h), axis=1) / (2 * h)
-    need = bending_rigidity * kappa / moment
-    bound = src.field_magnitude_bound(path.position_at_arclength(s))
-    short = need - bound
-    k = int(np.argmax(short))
-    return (float(s[k]), float(need[k]), float(bound[k])) if short[k] > 0 else None
-
-
-def _field_authority_check(src, aname, path, bending_rigidity, moment, events):
-    """An ``authority`` event at t = 0 if the coils cannot give the field the path's curvature needs."""
-    worst = field_authority_shortfall(src, path, bending_rigidity, moment)
-    if worst is not None:
-        s, need, bound = worst
-        events.add(0.0, "authority",
-                   f"{aname}: at arc length {s:.3f} m of the path its curvature needs {1e3 * need:.1f} mT normal to "
-                   f"the tip magnet (E I kappa / |m|), and the coils can give at most {1e3 * bound:.1f} mT there "
-                   "whatever the currents (the sum of their field magnitudes at the limits): the tube cannot be "
-                   "bent to the path", once_key=f"authority:{aname}")
-
-
-def _statics_table(rc, h, path, q_ref, dq: float = 2e-3):
-    """Feed-forward table (q, F, tau, tip heading) of ``rod_control.feedforward: statics``: for
-    insertions q from 0 to the path's end, the tip wrench that holds the free length q beyond the
-    introducer's exit (a clamp along the entry axis) with the tip on the path at arc length
-    q - q_ref, along its tangent, or, with statics_force_scale, the compromise's tip direction
-    (``models.rod_statics.tip_wrench_table``)."""
-    from ..models.rod_statics import tip_wrench_table
-
-    if path is None:
-        raise ValueError("rod_control.feedforward: 'statics' needs an autonomous path (rod_control.kind: autonomous)")
-    if not rc.introducer_length > 0:
-        raise ValueError("rod_control.feedforward: 'statics' needs rod_control.introducer_length > 0 (the clamp the "
-                         "free length leaves from)")
-    L = float(h.params.length)
-    X = h.X_WEntry
-    p0, t0 = X @ np.array([L, 0.0, 0.0]), X.rotation().matrix()[:, 0]
-    q_end = float(path.total_length) + float(q_ref)
-    if not q_end > dq:
-        raise ValueError(f"rod_control.feedforward: 'statics': the path ends {q_end:.4g} m beyond the introducer exit")
-    q = np.linspace(0.0, q_end, int(np.ceil(q_end / dq)) + 1)
-    s = np.clip(q - q_ref, 0.0, path.total_length)
-    weighted = dict(force_scale=rc.statics_force_scale, tol=1e-4) if rc.statics_force_scale > 0 else {}
-    from ..models import rod_statics
-    from ..models.cache import cached_arrays, source_stamp
-
-    P, T, EI = path.position_at_arclength(s), path.tangent_at_arclength(s), float(h.params.bending_rigidity)
-    # The table depends only on these inputs and the solver's code: cached on disk (magdrake.models.cache).
-    import logging
-    import time
-
-    clock, st = time.perf_counter(), {}
-    got = cached_arrays("rod_statics", [source_stamp(rod_statics), p0, t0, P, T, q, EI, weighted],
-                        lambda: dict(zip(("F", "tau", "ok", "heading"),
-                                         tip_wrench_table(p0, t0, P, T, q, EI, with_tangents=True, **weighted))),
-                        stats=st)
-    logging.getLogger("magdrake.build").info("%s: statics feed-forward table (%d insertions) %s in %.2f s",
-                                             getattr(h, "name", "rod"), len(q),
-                                             "read from the cache" if st["hit"] else "solved", time.perf_counter() - clock)
-    F, tau, ok, heading = got["F"], got["tau"], got["ok"].astype(bool), got["heading"]
-    if not np.all(ok):
-        import warnings
-
-        warnings.warn(f"rod_control.feedforward 'statics': no exact rod shape for {int(np.sum(~ok))} of {len(q)} "
-                      "insertions (the nearest is used)", stacklevel=2)
-    return q, F, tau, heading
 
 
 def _arm_backend(scenario, rc, plant, arm, aname, p0, m0, d0, steering, force, blocks, refs, events, wiring):
@@ -673,102 +598,3 @@ def set_rod_initial_conditions(sim, plant_context) -> None:
 # ---------------------------------------------------------------------------------------------
 # Metrics
 # ---------------------------------------------------------------------------------------------
-def _first_crossing(t, d, radius):
-    idx = np.flatnonzero(d <= radius)
-    return (True, float(t[idx[0]])) if idx.size else (False, None)
-
-
-def rod_metrics(sim, data: np.ndarray, columns: list[str]) -> dict:
-    """Per rod: bending, deviation, insertion, tip wrench, targets reached and path errors.
-
-    ``max_bending_deg``: largest angle between the tip heading and the reference direction;
-    ``max_deviation_deg``: largest angle between the field at the tip magnet and the tip heading
-    (rows with a field); targets: reached when the logged tip came within ``target_radius``
-    (first time), with the closest approach and the anatomy's required deflection; for a
-    tracked rod ``tracking`` (eqs. 1-3 of the estimate against the true pose of the tracked
-    magnet: ``position_rms_m``, ``position_max_m``, ``orientation_rms_deg``,
-    ``orientation_max_deg``, and ``closed_loop``).  Closes the
-    command recording (the run is over when metrics are computed).
-    """
-    wiring = sim.handles.get("rods")
-    out = {}
-    if wiring is None:
-        return out
-    if wiring.recorder is not None:
-        wiring.recorder.close()
-    col = {c: i for i, c in enumerate(columns)}
-    t = data[:, 0] if len(data) else np.zeros(0)
-
-    def get(names):
-        return data[:, [col[c] for c in names]]
-
-    for n in wiring.setup.handles:
-        e: dict = {}
-        if not len(data):
-            out[n] = e
-            continue
-        bend = data[:, col[f"{n}.bending_deg"]]
-        dev = data[:, col[f"{n}.deviation_deg"]]
-        ins = data[:, col[f"{n}.insertion_m"]]
-        tip = get([f"{n}.tip_{c}_m" for c in "xyz"])
-        k = int(np.nanargmax(bend))
-        e["max_bending_deg"] = float(bend[k])
-        e["max_bending_time_s"] = float(t[k])
-        e["max_deviation_deg"] = float(np.nanmax(dev)) if np.any(np.isfinite(dev)) else None
-        e["final_bending_deg"] = float(bend[-1])
-        e["max_insertion_m"] = float(np.max(ins))
-        e["final_insertion_m"] = float(ins[-1])
-        e["final_tip_position_m"] = tip[-1].tolist()
-        mname = wiring.magnet_names.get(n)
-        if mname is not None and f"{mname}.torque_x_Nm" in col:
-            e["max_tip_torque_Nm"] = float(np.max(np.linalg.norm(get([f"{mname}.torque_{c}_Nm" for c in "xyz"]), axis=1)))
-            e["max_tip_force_N"] = float(np.max(np.linalg.norm(get([f"{mname}.force_{c}_N" for c in "xyz"]), axis=1)))
-            e["max_tip_field_T"] = float(np.nanmax(data[:, col[f"{n}.tip_field_T"]]))
-        if n == wiring.controlled and wiring.targets:
-            targets, reached = {}, []
-            for name, (p, defl) in wiring.targets.items():
-                d = np.linalg.norm(tip - p, axis=1)
-                ok, when = _first_crossing(t, d, wiring.target_radius)
-                targets[name] = {"reached": ok, "time_s": when, "min_distance_m": float(np.min(d)),
-                                 "required_deflection_deg": defl}
-                if ok:
-                    reached.append(name)
-            e["targets"] = targets
-            e["targets_reached"] = reached
-            e["n_targets_reached"] = len(reached)
-            e["target_radius_m"] = wiring.target_radius
-        if n == wiring.controlled:
-            hd = get([f"{n}.desired_heading_{c}" for c in "xyz"])
-            h = get([f"{n}.tip_heading_{c}" for c in "xyz"])
-            from ..systems.rod import angle_deg
-
-            err = angle_deg(h, hd)
-            e["heading_error_rms_deg"] = float(np.sqrt(np.mean(err**2)))
-            e["heading_error_max_deg"] = float(np.max(err))
-            e["allocation_mode"] = wiring.mode
-        if f"{n}.estimated_x_m" in col and f"{n}.magnet_x_m" in col:
-            # Magnetic tracking (paper section IV): estimate vs the true pose of the tracked magnet.
-            from ..analysis.metrics import tracking_block
-
-            sampled = f"{n}.sampled_x_m" in col
-            tr = tracking_block(get([f"{n}.estimated_{c}_m" for c in "xyz"]),
-                                get([f"{n}.estimated_heading_{c}" for c in "xyz"]),
-                                get([f"{n}.magnet_{c}_m" for c in "xyz"]), get([f"{n}.magnet_dir_{c}" for c in "xyz"]),
-                                get([f"{n}.sampled_{c}_m" for c in "xyz"]) if sampled else None,
-                                get([f"{n}.sampled_heading_{c}" for c in "xyz"]) if sampled else None)
-            if tr:
-                e["tracking"] = tr
-                e["tracking"]["closed_loop"] = bool(wiring.setup.close_loop)
-        if n == wiring.controlled and wiring.path is not None:
-            s = np.clip(ins - wiring.path_q_ref, 0.0, wiring.path.total_length)
-            moving = ins - wiring.path_q_ref > 0
-            grid = wiring.path.position_at_arclength(np.linspace(0, wiring.path.total_length,
-                                                                 max(int(wiring.path.total_length / 2e-4), 2)))
-            lat = np.array([np.min(np.linalg.norm(grid - p, axis=1)) for p in tip])
-            lat = lat[moving] if np.any(moving) else lat
-            e["path_length_m"] = float(wiring.path.total_length)
-            e["path_completed"] = bool(s[-1] >= wiring.path.total_length - 1e-6)
-            e["lateral_error_rms_m"] = float(np.sqrt(np.mean(lat**2)))
-            e["lateral_error_max_m"] = float(np.max(lat))
-        out[n] = e
-    return out

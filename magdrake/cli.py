@@ -90,22 +90,29 @@ def _cmd_check(args) -> int:
     return 0
 
 
-def _progress_bar(quiet: bool):
-    """A tqdm bar on stderr (a terminal only): simulated time of the duration, RTF (simulated
-    seconds per wall-clock second of the loop: tqdm's rate) and the time left.  Returns
-    ``(callback(t, duration, wall), close())`` or ``(None, None)``."""
-    if quiet or not sys.stderr.isatty():
+def _progress_bar(quiet: bool, stream=None):
+    """Progress of the simulation loop: simulated time of the duration, RTF (simulated seconds per
+    wall-clock second of the loop) and the time left.  On a terminal a tqdm bar on stderr (its
+    rate is the RTF); otherwise (a log file, a pipe) one plain line on stdout per tenth of the
+    duration, so logs get no carriage returns.  Returns ``(callback(t, duration, wall), close())``
+    or ``(None, None)`` with ``quiet``."""
+    if quiet:
         return None, None
+    stream = sys.stderr if stream is None else stream
+    if not stream.isatty():
+        return _progress_lines()
     from tqdm import tqdm
 
     state: dict = {}
 
-    def show(t, duration, wall):
+    def show(t, duration, wall):  # wall: s of the simulation loop so far (the build excluded)
         bar = state.get("bar")
         if bar is None:
-            bar = state["bar"] = tqdm(total=duration, unit="s", file=sys.stderr, leave=True,
-                                      bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated "
-                                                 "[{elapsed}<{remaining}, RTF x{rate:.2f}]")
+            bar = state["bar"] = tqdm(total=duration, unit="s", file=stream, leave=True, dynamic_ncols=True,
+                                      bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated "
+                                                 "[{elapsed}<{remaining} left{postfix}]")
+        if wall > 0:
+            bar.set_postfix_str(f"RTF x{t / wall:.2f}", refresh=False)
         bar.update(max(0.0, t - bar.n))
 
     def close():
@@ -115,6 +122,23 @@ def _progress_bar(quiet: bool):
     return show, close
 
 
+def _progress_lines():
+    """The non-terminal progress: a line per tenth of the duration (see :func:`_progress_bar`)."""
+    state = {"next": 0.1}
+
+    def show(t, duration, wall):  # wall: s of the simulation loop so far (the build excluded)
+        if duration <= 0 or t < state["next"] * duration - 1e-12:
+            return
+        while state["next"] * duration <= t + 1e-12:
+            state["next"] += 0.1
+        rtf = t / wall if wall > 0 else float("inf")
+        left = (duration - t) / rtf if rtf > 0 else float("inf")
+        print(f"  simulated {t:.3g} of {duration:g} s ({100 * t / duration:.0f} %), RTF x{rtf:.2f} "
+              f"(simulated s per loop wall s), about {left:.0f} s left", flush=True)
+
+    return show, None
+
+
 def _cmd_run(args) -> int:
     from .results_folder import default_run_folder, prepare_results_folder
     from .runner import run_scenario
@@ -122,7 +146,8 @@ def _cmd_run(args) -> int:
 
     name = args.scenario or DEFAULT_SCENARIO
     say = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, **k, flush=True))
-    say(f"magdrake run {name}: loading the scenario")
+    if not getattr(args, "first_line_said", False):  # main() says it before the heavy imports
+        say(_first_line(args))
     run_sets = [f"simulator_config.target_realtime_rate={args.realtime}"] if args.realtime is not None else []
     run_sets += ["outputs.replay=true"] if args.replay else []
     s = load_scenario(name, _overrides(args) + run_sets)
@@ -136,22 +161,24 @@ def _cmd_run(args) -> int:
         meshcat = open_meshcat(host=args.host)
         if args.meshcat or s.outputs.meshcat:
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    live = None
+    if meshcat is not None and (args.meshcat or s.outputs.meshcat) and not args.no_live_plots:
+        from .live_plots import LivePlotServer
+
+        live = LivePlotServer(host=args.host)  # the Meshcat host: loopback unless --host
+        print(f"Live plots: {live.url} (also linked from the Meshcat controls)", flush=True)
     say(f"{s.name}: building the diagram ({s.simulation.duration:g} s to simulate; results in {out})")
     progress, close = _progress_bar(args.quiet)
     try:
         m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=progress,
-                         stage=None if args.quiet else (lambda text: say(f"  {text}")))
+                         stage=None if args.quiet else (lambda text: say(f"  {text}")), live_plots=live)
     finally:
         if close is not None:
             close()
+        if live is not None:
+            live.close()
     if not args.quiet:
-        rtf = m.get("realtime_factor")
-        build = m.get("build_time_s")
-        loop = m.get("simulate_wall_time_s")
-        print(f"{s.name}: status {m['status']}, simulated {m['sim_time_s']:.3f} s"
-              + (f" in {loop:.2f} s of simulation loop (x{rtf:.2f} real time)" if loop and rtf else "")
-              + (f", after {build:.2f} s of build" if build is not None else "")
-              + f"; {m['wall_time_s']:.2f} s in all")
+        print(_summary_line(s.name, m))
         for robot, r in m.get("robots", {}).items():
             if "position_rms_m" in r:
                 print(f"  {robot}: position RMS {1e3 * r['position_rms_m']:.3f} mm, "
@@ -177,6 +204,27 @@ def _cmd_run(args) -> int:
         except Exception as exc:  # the run's files are written; a report problem must not hide them
             print(f"magdrake: warning: report not written: {exc}", file=sys.stderr)
     return 0 if m["status"] == "ok" else 1
+
+
+def _summary_line(name: str, m: dict) -> str:
+    """``<name>: status ok, simulated 32 s; build 16.0 s + simulation loop 135.9 s = 151.9 s;
+    RTF x0.24 (simulated time / loop wall-clock time, build excluded)``."""
+    rtf, build, loop = m.get("realtime_factor"), m.get("build_time_s"), m.get("simulate_wall_time_s")
+    parts = [f"{name}: status {m['status']}, simulated {m['sim_time_s']:.3f} s"]
+    times = []
+    if build is not None:
+        times.append(f"build {build:.2f} s")
+    if loop:
+        times.append(f"simulation loop {loop:.2f} s")
+    parts.append(" + ".join(times) + f" = {m['wall_time_s']:.2f} s wall clock" if times
+                 else f"{m['wall_time_s']:.2f} s wall clock")
+    if loop and rtf:
+        parts.append(f"RTF x{rtf:.2f} (simulated time / simulation-loop wall time, build excluded)")
+    return "; ".join(parts)
+
+
+def _first_line(args) -> str:
+    return f"magdrake run {args.scenario or DEFAULT_SCENARIO}: loading the scenario (Drake and the models load first)"
 
 
 def _cmd_anatomy(args) -> int:
@@ -264,6 +312,8 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--replay", action="store_true",
                    help="record the Meshcat view and save replay.html in the results folder (sets outputs.replay)")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    r.add_argument("--no-live-plots", action="store_true",
+                   help="with --meshcat, do not serve the live plot page (position error, field, forces, commands)")
     r.add_argument("--no-report", action="store_true", help="do not write report.html and plots/ at the end")
     r.set_defaults(func=_cmd_run)
 
@@ -307,22 +357,35 @@ def make_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
-    from .builders import BuildError
-    from .scenario_io import ScenarioError
+def _is_input_error(exc: BaseException) -> bool:
+    """A user error (exit 2): a scenario or build error, a bad value, a missing file.  The error
+    classes are looked up only now, so that ``main`` prints its first line before Drake loads."""
+    if isinstance(exc, (ValueError, FileNotFoundError)):
+        return True
+    kinds = [getattr(sys.modules.get(m), n, None) for m, n in
+             (("magdrake.builders.errors", "BuildError"), ("magdrake.scenario_io", "ScenarioError"))]
+    return any(k is not None and isinstance(exc, k) for k in kinds)
 
+
+def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["sweep"]:  # its own option parser (magdrake/sweep.py)
         from .sweep import sweep_main
 
         return sweep_main(argv[1:])
     args = make_parser().parse_args(argv)
+    if args.command == "run" and not args.quiet:  # at once: Drake and the models take seconds to import
+        print(_first_line(args), flush=True)
+        args.first_line_said = True
     try:
         return args.func(args)
-    except (ScenarioError, BuildError, ValueError, FileNotFoundError) as exc:
-        print(f"magdrake: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # a file or folder that cannot be read or written: name it
+    except Exception as exc:
+        if _is_input_error(exc):
+            print(f"magdrake: error: {exc}", file=sys.stderr)
+            return 2
+        if not isinstance(exc, OSError):
+            raise
+        # a file or folder that cannot be read or written: name it
         where = exc.filename if exc.filename is not None else ""
         where = str(where) if len(str(where)) <= 200 else str(where)[:120] + "..."
         print(f"magdrake: error: {where + ': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)

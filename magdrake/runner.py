@@ -191,19 +191,23 @@ def write_json(path: Path, obj) -> None:
 
 
 def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: bool = True,
-                 progress=None, stage=None) -> dict:
+                 progress=None, stage=None, live_plots=None) -> dict:
     """Simulate ``scenario``, writing the results folder; returns the metrics dict.
 
     ``out_dir`` is created if needed (see :func:`magdrake.results_folder.prepare_results_folder`
     for the command line's refusal of a used folder).  In the main thread, SIGINT and SIGTERM
     end the run cleanly with status "interrupted" and ``metrics["signal"]`` set (see
     :func:`_signals_recorded`); the caller maps it to an exit code with :data:`SIGNAL_EXIT_CODES`.
-    ``progress(t, duration, wall)`` is called between chunks of the loop; ``stage(text)`` with a
-    line for each stage of the build and its time.
+    ``progress(t, duration, wall)`` is called at the loop's start (t = 0, wall = 0) and between
+    chunks of the loop (``wall``: wall-clock s since the loop started); ``stage(text)`` with a
+    line for each stage of the build and its time (:mod:`magdrake.builders.stages`).
+    ``live_plots``: a :class:`magdrake.live_plots.LivePlotServer` (or any object with
+    ``set_series`` / ``push``) the run's live plot rows go to (with a Meshcat view only).
     """
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
     from .builders import build_simulation, count_leaf_systems, set_initial_conditions
+    from .builders.stages import reporting_build_stages
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -217,11 +221,11 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
         try:
             # Written once the signal handlers are in place: from then on a signal leaves metrics.json.
             (out_dir / "scenario.yaml").write_text(scenario_to_yaml(scenario))
-            sim = build_simulation(scenario, out_dir, meshcat=meshcat)
+            with reporting_build_stages(lambda name, sec: stage(f"{name}: {sec:.2f} s") if stage else None):
+                sim = build_simulation(scenario, out_dir, meshcat=meshcat, live_plots=live_plots)
             if stage is not None:
-                n_sys = count_leaf_systems(sim.diagram)
-                stage(f"diagram built in {time.perf_counter() - wall0:.2f} s ({n_sys} systems, "
-                      f"{sim.plant.num_positions()} plant positions)")
+                stage(f"  = {count_leaf_systems(sim.diagram)} systems, {sim.plant.num_positions()} plant positions")
+            t_init = time.perf_counter()
             simulator = Simulator(sim.diagram)
             ApplySimulatorConfig(scenario.simulator_config, simulator)
             root = simulator.get_mutable_context()
@@ -231,7 +235,8 @@ def run_scenario(scenario: sc.Scenario, out_dir: Path, *, meshcat=None, quiet: b
             simulator.Initialize()
             metrics["build_time_s"] = time.perf_counter() - wall0
             if stage is not None:
-                stage(f"initialised in {metrics['build_time_s']:.2f} s; simulating")
+                stage(f"initial state (simulator, initial allocation): {time.perf_counter() - t_init:.2f} s")
+                stage(f"built in {metrics['build_time_s']:.2f} s; simulating {scenario.simulation.duration:g} s")
             state["defer"] = True
             if "signal" in state:  # arrived between the build and the loop
                 raise RunInterrupted(state["signal"])
@@ -281,6 +286,9 @@ def _simulate(sim, simulator, root, state: dict, progress, wall0) -> tuple[str, 
         chunk = min(chunk, env.max_chunk)
     plant_context = sim.plant.GetMyMutableContextFromRoot(root)
     t = 0.0
+    loop0 = time.perf_counter()
+    if progress is not None:  # the loop starts: progress rates count from here (the build excluded)
+        progress(0.0, duration, 0.0)
     while t < duration - 1e-12:
         t = min(t + chunk, duration)
         try:
@@ -309,7 +317,7 @@ def _simulate(sim, simulator, root, state: dict, progress, wall0) -> tuple[str, 
         if env is not None and env.sheaths:
             env.between_chunks(plant_context)
         if progress is not None:
-            progress(root.get_time(), duration, time.perf_counter() - wall0)
+            progress(root.get_time(), duration, time.perf_counter() - loop0)
     return "ok", ""
 
 

@@ -36,6 +36,7 @@ from .capsule_control import add_capsule_controller
 from .errors import BuildError, EventLog
 from .estimation import add_estimator
 from .logging import add_contact_monitor, add_logging
+from .stages import mark_stage
 from .station import Station, build_station
 from .trajectories import add_trajectories
 
@@ -104,9 +105,10 @@ def add_rod_control(builder, station: Station, scenario: sc.Scenario, *, out_dir
         raise BuildError(str(exc)) from None
 
 
-def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None) -> Simulation:
+def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None, live_plots=None) -> Simulation:
     """The diagram of ``scenario``; files (timeseries.csv, commands.csv) go into ``out_dir``
-    (None: nowhere).  BuildError names the field of a setting that cannot be built."""
+    (None: nowhere).  BuildError names the field of a setting that cannot be built.  With a
+    ``meshcat``, ``live_plots`` (a ``magdrake.live_plots.LivePlotServer``) gets the live plot rows."""
     s = scenario
     station = build_station(s, meshcat)
     builder = DiagramBuilder()
@@ -116,6 +118,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None) 
     loop = add_capsule_controller(builder, station, s, trajectories=trajectories, desired_ports=desired_ports,
                                   tracking=tracking)
     rod_wiring = add_rod_control(builder, station, s, out_dir=out_dir, meshcat=meshcat)
+    mark_stage("control loop (trajectories, estimator, controller" + (", rod statics tables)" if rod_wiring else ")"))
     command_ports = dict(loop.command_ports)
     arm_command_ports = dict(loop.arm_command_ports)
     for name, port in loop.station_inputs.items():  # plug-ins' outputs named like station inputs
@@ -144,14 +147,16 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None) 
         if value is not None:
             handles[key] = value
     if meshcat is not None:
-        handles["viz"] = _add_view(builder, station, s, meshcat, trajectories, tracking, out_dir)
+        handles["viz"] = _add_view(builder, station, s, meshcat, trajectories, tracking, out_dir,
+                                   live_plots=live_plots, logger=logger)
     diagram = builder.Build()
     diagram.set_name(s.name)
+    mark_stage("diagram (logging, view, build)")
     return Simulation(s, diagram, station.plant, station.scene_graph, station.robots, station.wrench, logger,
                       station.events, trajectories, station.arms, station.arm_q0, handles, station)
 
 
-def _add_view(builder, station: Station, s, meshcat, trajectories, tracking, out_dir):
+def _add_view(builder, station: Station, s, meshcat, trajectories, tracking, out_dir, live_plots=None, logger=None):
     from ..systems.visualization import VisualizationPorts, add_visualization
 
     ports = VisualizationPorts(
@@ -163,7 +168,7 @@ def _add_view(builder, station: Station, s, meshcat, trajectories, tracking, out
                              out_dir=out_dir, events=station.events,
                              sensors=tracking["array"] if tracking is not None else None,
                              estimates={tracking["robot"]: tracking["estimator"].GetOutputPort("poses")}
-                             if tracking is not None else None, ports=ports)
+                             if tracking is not None else None, ports=ports, live_plots=live_plots, logger=logger)
 
 
 def set_initial_conditions(sim: Simulation, root_context) -> None:

@@ -58,6 +58,7 @@ from ..systems.robot_pose import RobotPoses
 from ..systems.signals import FluidForces
 from . import plant_content as pc
 from .errors import BuildError, EventLog
+from .stages import mark_stage
 
 __all__ = ["Station", "build_station", "make_station", "SENSOR_OUTPUTS"]
 
@@ -127,6 +128,7 @@ def build_station(scenario: sc.Scenario, meshcat=None, *, prebuild_callback: Opt
     env_setup = pc.add_anatomy(plant, scene_graph, s, robots, rod_setup)
     if env_setup is not None:
         env_geometries = list(env_setup.geometry_ids)
+        mark_stage("anatomy (mesh, contact geometry)")
     arms = pc.add_arms(plant, s)
     plant.Finalize()
     pc.keep_arms_off_the_anatomy(plant, scene_graph, arms, env_geometries)
@@ -134,6 +136,7 @@ def build_station(scenario: sc.Scenario, meshcat=None, *, prebuild_callback: Opt
         from . import rods
 
         rods.keep_arms_off_the_rods(rod_setup, plant, arms)
+    mark_stage("plant (robots, arms, finalize)")
 
     # Field sources.
     bindings: list[SourceBinding] = []
@@ -187,6 +190,7 @@ def build_station(scenario: sc.Scenario, meshcat=None, *, prebuild_callback: Opt
         prebuild_callback(builder)
     station.diagram = builder.Build()
     station.diagram.set_name("station")
+    mark_stage("station (field sources, sensors, drives)")
     return station
 
 

@@ -37,9 +37,10 @@ Modules: :mod:`.options` (what is drawn), :mod:`.shapes` (geometry, arrows), :mo
 :mod:`.browser` (headless Chromium).
 """
 from .browser import CHROMIUM_ARGS, find_chromium, meshcat_drawn, screenshot_html
+from .live_feed import LivePlotFeed, add_live_feed, live_plot_charts
 from .options import ROOT, FieldGrid, VisualizationOptions
 from .overlay import FieldGridArrows, MagdrakeOverlay, TrackedPoint
-from .scene import MeshcatVisualization, VisualizationPorts, add_visualization
+from .scene import LIVE_PLOTS_LINK, MeshcatVisualization, VisualizationPorts, add_visualization, link_live_plots
 from .server import is_loopback_host, open_meshcat
 from .shapes import MeshcatArrow, arrow_length, coil_loops, grid_points, sample_trajectory, torus_mesh
 
@@ -65,4 +66,9 @@ __all__ = [
     "screenshot_html",
     "CHROMIUM_ARGS",
     "ROOT",
+    "LivePlotFeed",
+    "live_plot_charts",
+    "add_live_feed",
+    "link_live_plots",
+    "LIVE_PLOTS_LINK",
 ]

@@ -14,6 +14,7 @@ from pydrake.geometry import (Box, IllustrationProperties, MeshcatVisualizer, Me
 from pydrake.math import RigidTransform, RotationMatrix
 
 from .options import COIL_RGBA, CONTACT_RGBA, PATH_RGBA, ROOT, SENSOR_RGBA, FieldGrid, VisualizationOptions
+from .live_feed import add_live_feed
 from .overlay import FieldGridArrows, MagdrakeOverlay, TrackedPoint
 from .shapes import MeshcatArrow, coil_loops, sample_trajectory, torus_mesh
 
@@ -111,6 +112,7 @@ class MeshcatVisualization:
     contact: object = None
     recording: bool = False
     readouts: list = field(default_factory=list)
+    live_feed: object = None
 
     def save_replay(self, path) -> Path:
         """Stop the recording and write ``meshcat.StaticHtml()`` (self-contained HTML) to ``path``."""
@@ -167,7 +169,8 @@ class VisualizationPorts:
 def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wrench=None, bindings=None,
                       trajectories=None, robots=None, out_dir=None, events=None, sensors=None, estimates=None,
                       options: VisualizationOptions | None = None,
-                      ports: VisualizationPorts | None = None) -> MeshcatVisualization:
+                      ports: VisualizationPorts | None = None, live_plots=None,
+                      logger=None) -> MeshcatVisualization:
     """Add the Meshcat view of a magdrake diagram to ``builder`` (after all other connections).
 
     ``plant`` and ``scene_graph`` may sit inside a sub-diagram (a station): ``ports`` then says
@@ -182,6 +185,9 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     / (n, 3) positions; ``estimates``: robot name -> an estimator's ``poses`` output port (6: p,
     m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with
     the builder (the replay path is chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
+    ``live_plots``: a :class:`magdrake.live_plots.LivePlotServer` (anything with ``url``,
+    ``start_run`` and ``push``) fed by a :class:`~.live_feed.LivePlotFeed` reading what ``logger``
+    (the ``CsvLogger``, its inputs connected) reads; the page is linked from the Meshcat controls.
     """
     config = getattr(scenario, "visualization", None)
     if options is not None:
@@ -307,7 +313,28 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
                 if sb.source.n_inputs:
                     builder.Connect(ports.commands[sb.source.name], fg.get_command_input_port(sb.source.name))
         viz.field_grid = fg
+    if live_plots is not None and logger is not None:
+        sim_cfg = getattr(scenario, "simulation", None)
+        period = max(1.0 / float(getattr(sim_cfg, "log_rate", 100.0)), float(duration) / 2000.0)
+        viz.live_feed = add_live_feed(builder, live_plots, logger, period, getattr(scenario, "name", ""))
+        link_live_plots(meshcat, live_plots.url)
     return viz
+
+
+#: The Meshcat control that links the live plot page (its name is the link's HTML: the controls
+#: panel shows a control's name as HTML).
+LIVE_PLOTS_LINK = '<a href="{url}" target="_blank" rel="noopener">Live plots (new tab)</a>'
+
+
+def link_live_plots(meshcat, url: str) -> str:
+    """Add a button to the Meshcat controls whose label is a link to ``url`` (the live plot
+    page); an earlier link (another run on the same Meshcat) is replaced.  Returns its name."""
+    for name in meshcat.GetButtonNames():
+        if name.startswith('<a href="') and "Live plots" in name:
+            meshcat.DeleteButton(name)
+    name = LIVE_PLOTS_LINK.format(url=url)
+    meshcat.AddButton(name)
+    return name
 
 
 def _field_grid_from_config(cfg) -> Optional[FieldGrid]:

@@ -8,7 +8,15 @@
   const status = document.getElementById("status");
   let layout = null, columns = [];  // columns[k]: [t], then each series in order
 
-  function width() { return Math.max(320, Math.min(620, Math.floor((window.innerWidth - 48) / 2))); }
+  function width() { return Math.max(320, Math.min(620, Math.floor((window.innerWidth - 80) / 2))); }
+
+  // Tick labels with as many decimals as the tick spacing needs (uPlot's default rounds small
+  // ranges such as 2.1580 to 2.1583 mT to one repeated label).
+  function ticks(u, splits) {
+    const step = splits.length > 1 ? Math.abs(splits[1] - splits[0]) : Math.abs(splits[0] || 1);
+    const dec = step > 0 ? Math.max(0, Math.min(9, 1 - Math.floor(Math.log10(step)))) : 0;
+    return splits.map(v => v == null ? "" : (Math.abs(v) < step / 2 ? 0 : v).toFixed(dec));
+  }
 
   function build(lay) {
     const box = document.getElementById("charts");
@@ -31,7 +39,7 @@
       const u = new uPlot({
         title: chart.title + (chart.unit ? " [" + chart.unit + "]" : ""), width: width(), height: 230,
         scales: {x: {time: false}}, series,
-        axes: [{label: "simulated time [s]"}, {label: chart.unit, size: 60}],
+        axes: [{label: "simulated time [s]"}, {label: chart.unit, size: 96, values: ticks}],
       }, data, div);
       u.magdrakeData = data;
       live.charts.push(u);

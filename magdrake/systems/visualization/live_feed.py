@@ -73,7 +73,7 @@ def live_plot_charts(columns: Sequence[str]) -> list[dict]:
             if f"{p}.contact_{what}_N" in idx:
                 contact.append((f"{p} {what}", "value", [idx[f"{p}.contact_{what}_N"]], 1e3))
     chart("contact force", "mN", contact)
-    chart("coil currents", "A", [(c, "value", [i], 1.0) for c, i in idx.items() if c.endswith("_A")])
+    chart("coil currents", "A", [(c[:-2], "value", [i], 1.0) for c, i in idx.items() if c.endswith("_A")])
     chart("arm joints", "deg", [(c[:-4], "value", [i], 180.0 / math.pi) for c, i in idx.items()
                                 if re.search(r"\.q\d+_rad$", c)])
     chart("rod insertion", "mm", [(p, "value", [idx[f"{p}.insertion_m"]], 1e3) for p in prefixes
@@ -98,7 +98,7 @@ class LivePlotFeed(LeafSystem):
 
     Inputs: one vector port per ``groups`` entry ``(name, columns)`` (the ``CsvLogger``'s ports:
     same names, sizes and column names).  No outputs.  Publishes: at initialisation
-    (``sink.start_run(charts, title)`` and the row at t = 0), periodic, and forced (a row now).
+    (``sink.start_run(charts, title)``), periodic from t = 0 (a row), and forced (a row now).
     """
 
     def __init__(self, sink, groups: Sequence[tuple[str, Sequence[str]]], period: float, title: str = ""):
@@ -126,9 +126,9 @@ class LivePlotFeed(LeafSystem):
         v = np.concatenate([np.atleast_1d(p.Eval(context)) for p in self._ports]) if self._ports else np.zeros(0)
         return _evaluate(self._calc, v)
 
-    def _on_init(self, context):
+    def _on_init(self, context):  # the periodic publish at t = 0 pushes the first row
         self._sink.start_run(self.layout(), self._title)
-        return self._on_publish(context)
+        return EventStatus.Succeeded()
 
     def _on_publish(self, context):
         self._sink.push(context.get_time(), self.row(context))

@@ -53,7 +53,7 @@ def _cmd_check(args) -> int:
     label = short_text(args.scenario, 300)
     rc = s.rod_control
     meshcat = None
-    if s.outputs.meshcat or s.outputs.replay or (rc.kind == "teleoperation" and rc.input == "keyboard"):
+    if s.outputs.meshcat or s.outputs.replay or (rc.kind == "teleoperation" and rc.input in ("keyboard", "gamepad")):
         try:  # as 'run' does (a keyboard-driven rod needs one to build; run it with --meshcat)
             from .systems.visualization import open_meshcat
 

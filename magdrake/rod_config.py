@@ -25,9 +25,10 @@ from .config_fields import config_field as _f
 
 #: Controller kinds.
 ROD_CONTROL_KINDS = ["none", "teleoperation", "autonomous"]
-#: Teleoperation input devices: a command file, Meshcat keyboard/sliders, or the scripted
-#: operator that aims at the anatomy's targets (used to produce the bundled replay files).
-ROD_INPUTS = ["replay", "keyboard", "operator"]
+#: Teleoperation input devices: a command file, Meshcat keyboard/sliders, a gamepad through
+#: Meshcat, or the scripted operator that aims at the anatomy's targets (used to produce the
+#: bundled replay files).
+ROD_INPUTS = ["replay", "keyboard", "gamepad", "operator"]
 
 
 @dataclass

@@ -426,6 +426,14 @@ def _connect_controller(builder, station, scenario, setup, wiring, specs, *, cur
         source = rcs.KeyboardCommandSource(meshcat, period, axis, basis, speed=rc.insertion_speed,
                                            max_speed=rc.max_insertion_speed, angle_step_deg=rc.key_angle_step_deg,
                                            direction_kind=kind, initial_command=u0)
+    elif rc.input == "gamepad":
+        if meshcat is None:
+            raise ValueError("rod_control.input: 'gamepad' needs a Meshcat (run with --meshcat or set "
+                             "outputs.meshcat: true), whose page reads the gamepad")
+        from ..systems.rod.gamepad import GamepadCommandSource
+
+        source = GamepadCommandSource(meshcat, period, axis, basis, max_speed=rc.max_insertion_speed,
+                                      direction_kind=kind, initial_command=u0)
     else:  # operator
         if not wiring.targets:
             raise ValueError("rod_control.input: 'operator' aims at anatomy targets; set rod_control.anatomy")

@@ -22,7 +22,8 @@ speed (m/s, ``insertion_mode = "velocity"``) or a position of the insertion coor
 ``"position"``); ``d`` is the commanded field direction at the tip (``direction_kind =
 "field"``) or the desired tip heading (``"heading"``), any non-zero length.  A new input device
 (joystick, haptic device) is a :class:`CommandSource` subclass implementing
-``_next_command``; nothing else changes.
+``_next_command``; nothing else changes (``gamepad``: :class:`GamepadCommandSource`, Meshcat's
+gamepad support).
 
 Command files (CSV, :func:`read_command_file`): header ``time_s,insertion_m_per_s|insertion_m,
 field_x,field_y,field_z`` (or ``heading_x,...``), one row per change, first row at t = 0, times
@@ -58,6 +59,7 @@ from ...models.rod_commands import (CommandFileError, CommandTable, read_command
 from .allocation_backends import ArmBackend, CurrentBackend
 from .controller import RodController
 from .directions import angle_deg, bend_direction
+from .gamepad import GamepadCommandSource, gamepad_command
 from .input_devices import (CommandSource, KeyboardCommandSource, OperatorCommandSource, PathFollowingSource,
                             ReplayCommandSource)
 from .insertion_drive import InsertionDrive
@@ -78,6 +80,8 @@ __all__ = [
     "CommandSource",
     "ReplayCommandSource",
     "KeyboardCommandSource",
+    "GamepadCommandSource",
+    "gamepad_command",
     "OperatorCommandSource",
     "PathFollowingSource",
     "InsertionDrive",

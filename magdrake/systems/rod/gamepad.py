@@ -51,13 +51,13 @@ def gamepad_command(axes: Sequence[float], buttons: Sequence[float], *, max_spee
     ax = [float(a) if a is not None and math.isfinite(float(a)) else 0.0 for a in list(axes)[:4]]
     ax += [0.0] * (4 - len(ax))
     stop = len(buttons) > STOP_BUTTON and float(buttons[STOP_BUTTON]) > 0.5
-    v = 0.0 if stop else -_dead(ax[1], deadzone) * float(max_speed)
+    v = 0.0 if stop else 0.0 - _dead(ax[1], deadzone) * float(max_speed)
     rx, ry = ax[2], ax[3]
     r = math.hypot(rx, ry)
     tilt = _dead(min(r, 1.0), deadzone)
     if tilt == 0.0:
         return v, 0.0, 0.0
-    return v, tilt * float(max_bend_deg), math.degrees(math.atan2(-ry, rx))
+    return v, tilt * float(max_bend_deg), math.degrees(math.atan2(0.0 - ry, rx))  # 0.0 - ry: no -0.0
 
 
 class GamepadCommandSource(CommandSource):

@@ -151,6 +151,39 @@ def test_anatomy_made_translucent_with_minimal_arguments(meshcat):
         v.save_replay(Path("unused.html"))
 
 
+def test_camera_pose_closed_form():
+    from magdrake.systems.visualization.scene import CAMERA_DIRECTION, MESHCAT_FOV_DEG
+
+    position, target = viz.camera_pose([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    np.testing.assert_allclose(target, [0.05, 0.0, 0.0])
+    d = position - target
+    # r = 0.05 m: a point 0.8 r from the target, in the plane through it normal to the view, is at
+    # the edge of Meshcat's 75 deg field of view.
+    assert np.linalg.norm(d) == pytest.approx(0.8 * 0.05 / np.tan(np.radians(MESHCAT_FOV_DEG / 2)))
+    np.testing.assert_allclose(d / np.linalg.norm(d), CAMERA_DIRECTION)
+    far, _ = viz.camera_pose([[0.0, 0.0, 0.0]], min_radius=0.2)  # one point: the minimum radius
+    assert np.linalg.norm(far) == pytest.approx(4 * np.linalg.norm(d))
+
+
+def test_camera_frames_the_small_demo_capsule(meshcat, monkeypatch):
+    """issue 19: the demo's 25 mm capsule was hard to find in its 1 m coils; the camera now frames
+    the robot: target at the capsule, which spans about a fifth of the view's height."""
+    from magdrake.builders import build_simulation
+    from magdrake.systems.visualization import scene
+
+    calls = []
+    original = scene.camera_pose
+    monkeypatch.setattr(scene, "camera_pose", lambda *a, **k: calls.append(original(*a, **k)) or calls[-1])
+    s = load_scenario("demo_capsule_helmholtz", ["simulation.duration=0.1"])
+    build_simulation(s, None, meshcat=meshcat)
+    position, target = calls[-1]
+    np.testing.assert_allclose(target, s.robots[0].initial_pose.position, atol=1e-12)
+    view_height = 2 * np.linalg.norm(position - target) * np.tan(np.radians(75.0 / 2))  # at the target
+    assert 0.15 < s.robots[0].length / view_height < 0.3
+    # The coils (0.17 to 0.56 m radius) are no longer what is framed.
+    assert view_height < 0.2
+
+
 class _RecordingMeshcat:
     """Wraps a Meshcat and keeps the last transform / property set on every path."""
 

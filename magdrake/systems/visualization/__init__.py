@@ -40,7 +40,8 @@ from .browser import CHROMIUM_ARGS, find_chromium, meshcat_drawn, screenshot_htm
 from .live_feed import LivePlotFeed, add_live_feed, live_plot_charts
 from .options import ROOT, FieldGrid, VisualizationOptions
 from .overlay import FieldGridArrows, MagdrakeOverlay, TrackedPoint
-from .scene import LIVE_PLOTS_LINK, MeshcatVisualization, VisualizationPorts, add_visualization, link_live_plots
+from .scene import (LIVE_PLOTS_LINK, MeshcatVisualization, VisualizationPorts, add_visualization, camera_pose,
+                    link_live_plots)
 from .server import is_loopback_host, open_meshcat
 from .shapes import MeshcatArrow, arrow_length, coil_loops, grid_points, sample_trajectory, torus_mesh
 
@@ -70,5 +71,6 @@ __all__ = [
     "live_plot_charts",
     "add_live_feed",
     "link_live_plots",
+    "camera_pose",
     "LIVE_PLOTS_LINK",
 ]

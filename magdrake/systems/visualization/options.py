@@ -70,8 +70,9 @@ class VisualizationOptions:
     readouts / readout_period: slider read-outs and their update period (s); live only.
     field_grid: a :class:`FieldGrid` or None (off).
     replay: record for :meth:`MeshcatVisualization.save_replay` (None: scenario.outputs.replay).
-    replay_fps: recording frame rate.  camera: "scene" (frame actuators and path), "workspace"
-      (frame the path) or None (Meshcat's default view).
+    replay_fps: recording frame rate.  camera: "robots" (frame the robots and their workspace: the
+      desired paths, a rod's reach; a sphere of at least 3 capsule lengths), "scene" (the actuators too),
+      "workspace" (the paths and robots, no minimum size) or None (Meshcat's default view).
     illustration / illustration_color, proximity_color / proximity_alpha, alpha_sliders,
       delete_on_initialization_event: the ``MeshcatVisualizerParams`` of the geometry.
     :meth:`from_config` maps the scenario's ``visualization`` (Drake's ``VisualizationConfig``).
@@ -91,7 +92,7 @@ class VisualizationOptions:
     field_grid: Optional[FieldGrid] = None
     replay: Optional[bool] = None
     replay_fps: float = 30.0
-    camera: Optional[str] = "scene"
+    camera: Optional[str] = "robots"
     illustration: bool = True
     illustration_color: Rgba = field(default_factory=lambda: Rgba(0.9, 0.9, 0.9, 1.0))
     proximity_color: Rgba = field(default_factory=lambda: Rgba(0.8, 0.5, 0.2, 0.4))
@@ -127,8 +128,9 @@ class VisualizationOptions:
             raise ValueError(f"VisualizationOptions.anatomy_alpha: expected 0..1, got {self.anatomy_alpha}")
         if int(self.trail_chunk) < 2:
             raise ValueError(f"VisualizationOptions.trail_chunk: expected >= 2 points, got {self.trail_chunk}")
-        if self.camera not in (None, "scene", "workspace"):
-            raise ValueError(f"VisualizationOptions.camera: expected 'scene', 'workspace' or None, got {self.camera!r}")
+        if self.camera not in (None, "robots", "scene", "workspace"):
+            raise ValueError(f"VisualizationOptions.camera: expected 'robots', 'scene', 'workspace' or None, "
+                             f"got {self.camera!r}")
         for name in ("force_scale", "torque_scale"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):

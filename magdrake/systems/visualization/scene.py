@@ -87,13 +87,27 @@ def _continuum_points(scenario) -> list:
     return pts
 
 
-def _set_camera(meshcat, focus: np.ndarray, scene: np.ndarray):
+#: Direction from the target to the camera (from the front right, above): x to the right, z up.
+CAMERA_DIRECTION = np.array([0.55, -0.85, 0.55]) / np.linalg.norm([0.55, -0.85, 0.55])
+#: Meshcat's default vertical field of view (deg).
+MESHCAT_FOV_DEG = 75.0
+
+
+def camera_pose(focus, frame=None, min_radius: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(camera position, target)`` (m, world) framing the points ``frame`` (default ``focus``)
+    around the centroid of ``focus``: the sphere of radius r = max(farthest point, ``min_radius``,
+    1 mm) about the target spans 1.6 r of the view's height (Meshcat's 75 deg field of view)."""
+    focus = np.atleast_2d(np.asarray(focus, float))
+    pts = focus if frame is None else np.atleast_2d(np.asarray(frame, float))
     target = focus.mean(axis=0)
-    r = max(float(np.max(np.linalg.norm(scene - target, axis=1))), 0.05)
-    d = np.array([0.55, -0.85, 0.55])
-    d /= np.linalg.norm(d)
-    dist = 0.8 * r / math.tan(math.radians(75.0) / 2)  # meshcat's default vertical field of view: 75 deg
-    meshcat.SetCameraPose(target + dist * d, target)
+    r = max(float(np.max(np.linalg.norm(pts - target, axis=1))), float(min_radius), 1e-3)
+    dist = 0.8 * r / math.tan(math.radians(MESHCAT_FOV_DEG) / 2)
+    return target + dist * CAMERA_DIRECTION, target
+
+
+def _set_camera(meshcat, focus: np.ndarray, frame: np.ndarray, min_radius: float):
+    position, target = camera_pose(focus, frame, min_radius)
+    meshcat.SetCameraPose(position, target)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -273,7 +287,10 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
             scene += [np.asarray(bp.position, float), np.asarray(bp.position, float) + [0, 0, 0.5]]
     if opt.camera is not None and (focus or scene):
         focus_arr = np.array(focus if focus else scene)
-        _set_camera(meshcat, focus_arr, np.array(scene if opt.camera == "scene" and scene else focus_arr))
+        # "robots": a sphere of >= 3 capsule lengths about the target (a lone capsule spans a fifth of the view)
+        sizes = [float(c.length) for c in caps if hasattr(c, "length")]
+        min_r = {"robots": max([3.0 * x for x in sizes] + [0.02]), "scene": 0.05}.get(opt.camera, 0.0)
+        _set_camera(meshcat, focus_arr, np.array(scene if opt.camera == "scene" and scene else focus_arr), min_r)
 
     # Dynamic overlay: arrows, desired markers, trails, read-outs.
     robot_bodies = {n: (int(h.body.index()), np.asarray(h.moment_B, float)) for n, h in robots.items()}

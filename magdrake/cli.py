@@ -90,7 +90,7 @@ def _cmd_check(args) -> int:
     return 0
 
 
-def _progress_bar(quiet: bool, stream=None):
+def progress_reporter(quiet: bool, stream=None):
     """Progress of the simulation loop: simulated time of the duration, RTF (simulated seconds per
     wall-clock second of the loop) and the time left.  On a terminal a tqdm bar on stderr (its
     rate is the RTF); otherwise (a log file, a pipe) one plain line on stdout per tenth of the
@@ -100,7 +100,7 @@ def _progress_bar(quiet: bool, stream=None):
         return None, None
     stream = sys.stderr if stream is None else stream
     if not stream.isatty():
-        return _progress_lines()
+        return progress_lines()
     from tqdm import tqdm
 
     state: dict = {}
@@ -122,8 +122,8 @@ def _progress_bar(quiet: bool, stream=None):
     return show, close
 
 
-def _progress_lines():
-    """The non-terminal progress: a line per tenth of the duration (see :func:`_progress_bar`)."""
+def progress_lines():
+    """The non-terminal progress: a line per tenth of the duration (see :func:`progress_reporter`)."""
     state = {"next": 0.1}
 
     def show(t, duration, wall):  # wall: s of the simulation loop so far (the build excluded)
@@ -168,7 +168,7 @@ def _cmd_run(args) -> int:
         live = LivePlotServer(host=args.host)  # the Meshcat host: loopback unless --host
         print(f"Live plots: {live.url} (also linked from the Meshcat controls)", flush=True)
     say(f"{s.name}: building the diagram ({s.simulation.duration:g} s to simulate; results in {out})")
-    progress, close = _progress_bar(args.quiet)
+    progress, close = progress_reporter(args.quiet)
     try:
         m = run_scenario(s, out, meshcat=meshcat, quiet=args.quiet, progress=progress,
                          stage=None if args.quiet else (lambda text: say(f"  {text}")), live_plots=live)
@@ -178,7 +178,7 @@ def _cmd_run(args) -> int:
         if live is not None:
             live.close()
     if not args.quiet:
-        print(_summary_line(s.name, m))
+        print(summary_line(s.name, m))
         for robot, r in m.get("robots", {}).items():
             if "position_rms_m" in r:
                 print(f"  {robot}: position RMS {1e3 * r['position_rms_m']:.3f} mm, "
@@ -206,7 +206,7 @@ def _cmd_run(args) -> int:
     return 0 if m["status"] == "ok" else 1
 
 
-def _summary_line(name: str, m: dict) -> str:
+def summary_line(name: str, m: dict) -> str:
     """``<name>: status ok, simulated 32 s; build 16.0 s + simulation loop 135.9 s = 151.9 s;
     RTF x0.24 (simulated time / loop wall-clock time, build excluded)``."""
     rtf, build, loop = m.get("realtime_factor"), m.get("build_time_s"), m.get("simulate_wall_time_s")

@@ -130,9 +130,10 @@ def _assert_inside_lumen(scenario, df, robot, step=5):
 
 def _assert_contact_metrics(m, robot, duration):
     r = m["robots"][robot]
-    for k in ("max_contact_force_N", "mean_contact_force_N", "max_tip_contact_force_N", "contact_time_s",
+    for k in ("max_contact_force_N", "mean_contact_force_N", "contact_time_s",
               "collision_count", "first_contact_time_s", "max_penetration_m"):
         assert k in r, (robot, k)
+    assert "max_tip_contact_force_N" not in r  # a capsule is one body: no rod-style tip metric
     # held against the wall all along: one contact episode from the start, sub-mm indentation
     assert r["collision_count"] == 1 and r["first_contact_time_s"] < 0.05
     assert r["contact_time_s"] > 0.99 * duration

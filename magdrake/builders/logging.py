@@ -28,7 +28,7 @@ def add_contact_monitor(builder, station: Station):
     mon = []
     for n, h in station.robots.items():
         g = list(plant.GetCollisionGeometriesForBody(h.body))
-        mon.append(MonitoredRobot(n, g, g))
+        mon.append(MonitoredRobot(n, g))  # a capsule is one body: no tip columns
     if station.rods is not None:
         for n, h in station.rods.handles.items():
             tip = list(plant.GetCollisionGeometriesForBody(h.bodies[-1]))

@@ -6,7 +6,8 @@ the plant, so no contact query is repeated) and keeps, per robot:
 
 * ``normal_N`` / ``friction_N``: magnitudes of the wall force components along and across the
   contact normal, summed over the robot's contacts with the anatomy; ``tip_normal_N`` /
-  ``tip_friction_N``: the same for the robot's tip body (the capsule itself for a capsule);
+  ``tip_friction_N``: the same for the robot's tip body (robots with a tip only: a continuum
+  robot; a capsule is one body, so it has neither these columns nor ``max_tip_contact_force_N``);
 * ``contacts``: number of contact pairs (point pairs or hydroelastic surfaces) robot-anatomy;
 * ``penetration_m``: deepest penetration: the point-pair depth, or for a hydroelastic surface
   p_max / |grad p| of the compliant field (exact for Drake's piecewise-linear pressure field on
@@ -33,20 +34,25 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 __all__ = ["ContactMonitor", "MonitoredRobot", "COLUMNS"]
 
-#: per-robot output columns (suffixes), SI units.
+#: per-robot output columns (suffixes), SI units, of a robot with a tip body.
 COLUMNS = ("contact_normal_N", "contact_friction_N", "tip_contact_normal_N", "tip_contact_friction_N",
            "contact_count", "max_penetration_m")
+#: the same for a robot without a tip (a capsule: its tip would be the whole body).
+COLUMNS_NO_TIP = tuple(c for c in COLUMNS if not c.startswith("tip_"))
 _AGG = ("max_force", "force_sum", "steps_in_contact", "episodes", "first_contact", "in_contact", "max_penetration",
         "max_tip_force")
 
 
 class MonitoredRobot:
-    """A robot's name, its collision geometry ids and those of its tip body."""
+    """A robot's name, its collision geometry ids and those of its tip body (``None``: a robot
+    without a tip, such as a capsule: no ``tip_*`` columns and no tip metric)."""
 
-    def __init__(self, name: str, geometry_ids, tip_geometry_ids):
+    def __init__(self, name: str, geometry_ids, tip_geometry_ids=None):
         self.name = name
         self.geometry_ids = [int(g.get_value()) if hasattr(g, "get_value") else int(g) for g in geometry_ids]
-        self.tip_ids = {int(g.get_value()) if hasattr(g, "get_value") else int(g) for g in tip_geometry_ids}
+        self.has_tip = tip_geometry_ids is not None
+        self.tip_ids = {int(g.get_value()) if hasattr(g, "get_value") else int(g) for g in (tip_geometry_ids or ())}
+        self.columns = COLUMNS if self.has_tip else COLUMNS_NO_TIP
 
 
 def _gid(g) -> int:
@@ -57,7 +63,9 @@ class ContactMonitor(LeafSystem):
     """Per-robot wall contact of the anatomy (module docstring).
 
     Input ``contact_results`` (abstract ContactResults of the plant).  Output ``contact``
-    (6 per robot, :data:`COLUMNS`, N / count / m) holding the values of the last plant step.
+    (per robot :data:`COLUMNS`, or :data:`COLUMNS_NO_TIP` for a robot without a tip; N / count /
+    m; names in ``columns``) holding the values of the last plant step; before the first update
+    (the t = 0 row of a log) it is evaluated from the input, so the first row holds real values.
     """
 
     def __init__(self, robots: list[MonitoredRobot], wall_geometry_ids, time_step: float, *, max_faces: int = 8,
@@ -79,10 +87,11 @@ class ContactMonitor(LeafSystem):
         self._state = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(float(time_step), 0.0, self._update)
         self.DeclareStateOutputPort("state", self._state)
-        self.DeclareVectorOutputPort("contact", self.n_now,
-                                     lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).get_value()[:self.n_now]),
-                                     prerequisites_of_calc={self.xd_ticket()})
-        self.columns = [f"{r.name}.{c}" for r in self.robots for c in COLUMNS]
+        # indices into the 6-per-robot "now" block of the columns each robot has
+        self._out_idx = np.array([6 * k + COLUMNS.index(c) for k, r in enumerate(self.robots) for c in r.columns], int)
+        self.DeclareVectorOutputPort("contact", len(self._out_idx), self._calc_contact,
+                                     prerequisites_of_calc={self.xd_ticket(), self._results.ticket()})
+        self.columns = [f"{r.name}.{c}" for r in self.robots for c in r.columns]
 
     # -- contact evaluation ---------------------------------------------------------------------
     # Everything below runs once per plant step, so it works on Python floats (one pybind call per
@@ -134,9 +143,17 @@ class ContactMonitor(LeafSystem):
                 depth = float(p_max / gn)
         return fn, ft, depth
 
-    def _update(self, context, discrete_state):
-        vec = discrete_state.get_mutable_vector()
-        x = vec.get_mutable_value()
+    def _calc_contact(self, context, output):
+        # Before the first update (t = 0: the state still holds its zeros) the values of the
+        # contact results at hand, which that update will store.
+        if context.get_time() == 0.0:
+            now = np.asarray([v for r in self._now(context) for v in r], float)
+        else:
+            now = context.get_discrete_state(self._state).get_value()[:self.n_now]
+        output.SetFromVector(now[self._out_idx])
+
+    def _now(self, context) -> list:
+        """Per robot the 6 :data:`COLUMNS` values of the contact results in ``context``."""
         n = len(self.robots)
         res = self._results.Eval(context)
         n_pp, n_hy = res.num_point_pair_contacts(), res.num_hydroelastic_contacts()
@@ -167,6 +184,13 @@ class ContactMonitor(LeafSystem):
                 k, tip = owner[robot_g]
                 fn, ft, depth = self._hydro_parts(info, s)
                 self._add(now[k], tip, fn, ft, depth)
+        return now
+
+    def _update(self, context, discrete_state):
+        vec = discrete_state.get_mutable_vector()
+        x = vec.get_mutable_value()
+        n = len(self.robots)
+        now = self._now(context)
         t = context.get_time()
         L = len(_AGG)
         agg = x[self.n_now:].tolist()
@@ -210,7 +234,7 @@ class ContactMonitor(LeafSystem):
             out[r.name] = {
                 "max_contact_force_N": float(a[0]),
                 "mean_contact_force_N": float(a[1] / steps) if steps else 0.0,
-                "max_tip_contact_force_N": float(a[7]),
+                **({"max_tip_contact_force_N": float(a[7])} if r.has_tip else {}),
                 "contact_time_s": steps * float(time_step),
                 "collision_count": int(a[3]),
                 "first_contact_time_s": None if np.isnan(a[4]) else float(a[4]),

@@ -20,7 +20,8 @@ longer fixes the magnet distance, and a unit-direction target alone would let th
 away to an arbitrarily weak field.
 Outputs: ``<arm>_desired_state`` (12: q_d, v_d in rad, rad/s) per arm; ``diagnostics``
 (K + 3R: manipulability per arm, then heading error (deg), force error (N) and field magnitude
-(T) at each capsule).
+(T) at each capsule); before the first control step (the t = 0 row of a log) manipulability and
+field are those of the initial joints and poses, and the errors NaN (no target yet), not zeros.
 """
 from __future__ import annotations
 
@@ -95,7 +96,7 @@ class PermanentMagnetAllocation(LeafSystem):
         self._targets = self.DeclareVectorInputPort("targets", 6 * R)
         self._poses = self.DeclareVectorInputPort("poses", 6 * R)
         q0 = np.asarray(q0, float)
-        init = _AllocState(q0.copy(), q0.copy(), 0.0, np.zeros(K + 3 * R), (False,) * K)
+        init = _AllocState(q0.copy(), q0.copy(), 0.0, None, (False,) * K)  # diagnostics: see _diagnostics
         self._state = self.DeclareAbstractState(AbstractValue.Make(init))
         if self._events:
             declare_event_state(self)
@@ -104,9 +105,8 @@ class PermanentMagnetAllocation(LeafSystem):
             self.DeclareVectorOutputPort(f"{a.name}_desired_state", 12,
                                          lambda c, o, k=k: o.SetFromVector(self._desired(c, k)),
                                          prerequisites_of_calc={self.all_state_ticket(), self.time_ticket()})
-        self.DeclareVectorOutputPort("diagnostics", K + 3 * R,
-                                     lambda c, o: o.SetFromVector(c.get_abstract_state(self._state).get_value().diagnostics),
-                                     prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareVectorOutputPort("diagnostics", K + 3 * R, lambda c, o: o.SetFromVector(self._diagnostics(c)),
+                                     prerequisites_of_calc={self.all_state_ticket(), self.all_input_ports_ticket()})
 
     def _desired(self, context, k):
         """[q_d, v_d] of arm k on the ramp q_prev + w (q_cmd - q_prev), w = (t - t0)/T in [0, 1]."""
@@ -120,8 +120,26 @@ class PermanentMagnetAllocation(LeafSystem):
             out[6:] = dq / self._period
         return out
 
-    def _update(self, context, state):
+    def _diagnostics(self, context):
+        """The stored diagnostics of the last control step; before the first one, those of the
+        step the allocation would take now (no zeros in a log's first row)."""
         s = context.get_abstract_state(self._state).get_value()
+        if s.diagnostics is not None:
+            return s.diagnostics
+        poses = self._poses.Eval(context).reshape(self._R, 6)
+        p_a, m_a, J = self.kin(s.q_cmd)
+        manip = np.zeros(self._K)
+        for k in range(self._K):  # as PermanentMagnetAllocator.step: prod of the arm Jacobian's singular values
+            aj = self.allocator.arm_joints
+            cols = aj[k] if aj is not None else (np.arange(J.shape[2]) if self._K == 1
+                                                 else np.flatnonzero(np.any(J[k] != 0, axis=0)))
+            sv = np.linalg.svd(J[k][:, cols], compute_uv=False) if len(cols) else np.zeros(1)
+            manip[k] = float(np.prod(sv[:min(6, len(cols))])) if len(cols) else 0.0
+        return np.concatenate([manip, np.full(2 * self._R, np.nan),
+                               [np.linalg.norm(b) for b in self._fields(p_a, m_a, poses[:, :3])]])
+
+    def _step(self, context, s):
+        """(allocator result, diagnostics) of one step from the state ``s``; pure."""
         targets = np.array(self._targets.Eval(context), float).reshape(self._R, 6)
         if self._bmag is not None:  # heading rows -> a field vector of the requested magnitude
             targets[:, :3] *= self._bmag / np.linalg.norm(targets[:, :3], axis=1, keepdims=True)
@@ -130,6 +148,15 @@ class PermanentMagnetAllocation(LeafSystem):
         p_a, m_a, J = self.kin(q)
         res = self.allocator.step(q, p_a, m_a, J, poses[:, :3], poses[:, 3:] * self._moments[:, None],
                                   targets, self._period)
+        diag = np.concatenate([res.manipulability,
+                               np.degrees(res.heading_error) if res.heading_error is not None else np.zeros(self._R),
+                               res.force_error if res.force_error is not None else np.zeros(self._R),
+                               [np.linalg.norm(b) for b in self._fields(p_a, m_a, poses[:, :3])]])
+        return res, diag
+
+    def _update(self, context, state):
+        s = context.get_abstract_state(self._state).get_value()
+        res, diag = self._step(context, s)
         t = context.get_time()
         singular_now = tuple(bool(v) for v in res.arm_singular)
         if self._events:
@@ -147,10 +174,6 @@ class PermanentMagnetAllocation(LeafSystem):
             for j in res.joint_limits_hit:
                 events.add(t, "joint_limit", f"allocation clipped joint {j} at its limit",
                                  once_key=f"jl:{j}:{int(t)}")
-        diag = np.concatenate([res.manipulability,
-                               np.degrees(res.heading_error) if res.heading_error is not None else np.zeros(self._R),
-                               res.force_error if res.force_error is not None else np.zeros(self._R),
-                               [np.linalg.norm(b) for b in self._fields(p_a, m_a, poses[:, :3])]])
         new = _AllocState(self._desired_all(context, s), np.array(res.q_new, float), t, diag, singular_now)
         state.get_mutable_abstract_state(self._state).set_value(new)
 

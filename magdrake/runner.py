@@ -129,6 +129,10 @@ def compute_metrics(sim, data: np.ndarray) -> dict:
         entry = {}
         get = lambda keys: data[:, [cols[f"{name}.{k}"] for k in keys]]
         if name in sim.trajectories and len(data):
+            from .analysis.metrics import settle_time
+
+            t_s = settle_time(sim.scenario.metrics.settle_time_s, getattr(sim.trajectories[name], "start_time", 0.0))
+            window = dict(time=data[:, 0], settle_time_s=t_s)
             p = get(["x_m", "y_m", "z_m"])
             p_des = get(["desired_x_m", "desired_y_m", "desired_z_m"])
             h_des = get(["desired_heading_x", "desired_heading_y", "desired_heading_z"])
@@ -137,11 +141,12 @@ def compute_metrics(sim, data: np.ndarray) -> dict:
                 ref = np.cross(up, h_des)
                 sign = np.sign(np.einsum("ij,ij->i", axis, ref))
                 sign[sign == 0] = 1.0
-                stats = pose_error_stats(p, p_des, axis * sign[:, None], ref)
+                stats = pose_error_stats(p, p_des, axis * sign[:, None], ref, **window)
             else:
-                stats = pose_error_stats(p, p_des, get(["heading_x", "heading_y", "heading_z"]), h_des)
+                stats = pose_error_stats(p, p_des, get(["heading_x", "heading_y", "heading_z"]), h_des, **window)
             entry.update({k: stats[k] for k in ("position_rms_m", "position_max_m",
                                                  "orientation_rms_deg", "orientation_max_deg")})
+            entry["settle_time_s"] = t_s  # the max values are over t >= settle_time_s
             end = getattr(sim.trajectories[name], "end_time", 0.0)
             entry["trajectory_end_time_s"] = float(end)
             entry["trajectory_completed"] = bool(data[-1, 0] >= end)

@@ -506,6 +506,16 @@ class OutputsConfig:
     plots: bool = _f(False, "", "write PNG plots into plots/")
 
 
+@dataclass
+class MetricsConfig:
+    """How ``metrics.json`` scores the run (``magdrake.analysis.metrics.settle_window``)."""
+
+    settle_time_s: float = _f(-1.0, "s", "max errors (position_max_m, orientation_max_deg) are taken from this time "
+                              "on (a start-up transient is not a tracking error); -1: auto = the trajectory's "
+                              "start_time (the hold at its first waypoint) or, with none, 0",
+                              min=-1.0, max=1e4, why="-1 (auto) or a time within the duration range")
+
+
 # ---------------------------------------------------------------------------------------------
 # Drake's config types embedded in the scenario (as in the MIT manipulation course's station)
 # ---------------------------------------------------------------------------------------------
@@ -639,6 +649,7 @@ class Scenario:
     estimator: Union[EstimatorConfig, PythonSystem] = field(default_factory=EstimatorConfig, metadata=dict(
         doc="the pose estimator, or a !PythonSystem plug-in"))
     outputs: OutputsConfig = field(default_factory=OutputsConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
 
 
 def field_metadata(cls, name: str) -> dict:

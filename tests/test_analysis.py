@@ -102,6 +102,41 @@ def test_time_range_and_rolling_orientation_reference():
     assert list(control_errors(roll, "cap")["e_orientation_deg"]) == pytest.approx([0.0, 90.0, 30.0], abs=1e-9)
 
 
+def test_settle_window_takes_max_values_after_it_and_rms_over_all_rows():
+    from magdrake.analysis.metrics import pose_error_stats, settle_time
+
+    mm = 1e-3
+    f = _synthetic()
+    p = f[["cap.x_m", "cap.y_m", "cap.z_m"]].to_numpy()
+    d = f[["cap.heading_x", "cap.heading_y", "cap.heading_z"]].to_numpy()
+    ref_p, ref_d = np.zeros((3, 3)), np.tile([1.0, 0.0, 0.0], (3, 1))
+    s = pose_error_stats(p, ref_p, d, ref_d, time=f["time_s"], settle_time_s=0.15)
+    # |e| = 5, 0, 3 mm and 0, 90, 45 deg: only the row at t = 0.2 s counts for the max values
+    assert s["position_max_m"] == pytest.approx(3 * mm, rel=1e-12)
+    assert s["orientation_max_deg"] == pytest.approx(45.0, rel=1e-9)
+    assert s["position_rms_m"] == pytest.approx(math.sqrt(34 / 3) * mm, rel=1e-12)
+    assert s["orientation_rms_deg"] == pytest.approx(math.sqrt((90**2 + 45**2) / 3), rel=1e-9)
+    assert math.isnan(pose_error_stats(p, ref_p, time=f["time_s"], settle_time_s=1.0)["position_max_m"])
+    assert settle_time(-1.0, 1.0) == 1.0 and settle_time(-1.0) == 0.0 and settle_time(0.3, 1.0) == 0.3
+
+
+def test_metrics_json_states_the_settle_time_and_its_max_values(tmp_path):
+    from magdrake.runner import run_scenario
+    from magdrake.scenario_io import load_scenario
+
+    m = run_scenario(load_scenario("demo_capsule_helmholtz", ["simulation.duration=0.1",
+                                                              "metrics.settle_time_s=0.05"]), tmp_path)
+    r = m["robots"]["capsule"]
+    assert r["settle_time_s"] == 0.05
+    df = pd.read_csv(tmp_path / "timeseries.csv")
+    h = df[["capsule.heading_x", "capsule.heading_y", "capsule.heading_z"]].to_numpy()
+    ang = np.degrees(np.arccos(np.clip(h[:, 0] / np.linalg.norm(h, axis=1), -1, 1)))  # desired: +x
+    late = df["time_s"].to_numpy() >= 0.05
+    assert r["orientation_max_deg"] == pytest.approx(ang[late].max(), abs=1e-6)
+    assert ang[0] == pytest.approx(40.0) and r["orientation_max_deg"] < 39.0  # the start is left out
+    assert r["orientation_rms_deg"] == pytest.approx(np.sqrt(np.mean(ang**2)), abs=1e-6)
+
+
 def test_pattern_discovery_of_robots_actuators_and_rod_tips():
     f = _synthetic()
     f["rod.tip_x_m"], f["rod.tip_y_m"], f["rod.tip_z_m"] = 0.01, 0.02, 0.03

@@ -228,7 +228,9 @@ def check_build(scenario: sc.Scenario, meshcat=None) -> dict:
             raise BuildError(f"the initial state cannot be evaluated: {_describe_failure(exc)}") from None
         data = sim.logger.data(sim.logger.GetMyContextFromRoot(root))
         cols = sim.logger.columns
-        physical = [k for k, c in enumerate(cols) if c.endswith(("_T", "_N", "_Nm")) or c.endswith(("x_m", "y_m", "z_m"))
+        # (an allocation's errors are NaN before its first step: no target yet)
+        physical = [k for k, c in enumerate(cols) if (c.endswith(("_T", "_N", "_Nm")) and not c.endswith("_error_N"))
+                    or c.endswith(("x_m", "y_m", "z_m"))
                     and ".estimated_" not in c and ".sampled_" not in c and ".desired_" not in c]
         if len(data):
             bad = [cols[k] for k in physical if not np.isfinite(data[-1, k])]

@@ -185,6 +185,17 @@ def test_load_run_and_statistics_agree_with_raw_csv(runs):
     assert s["orientation_rms_deg"] == pytest.approx(m["orientation_rms_deg"], rel=1e-9)
 
 
+def test_mean_velocity_is_the_logged_positions_finite_difference(runs):
+    # mean_v*(t_k) = (p(t_k) - p(t_k-1)) / (t_k - t_k-1) from the CSV's own positions; the first
+    # row (no earlier instant) holds the instantaneous velocity.
+    df = pd.read_csv(runs[0] / "timeseries.csv")
+    t = df["time_s"].to_numpy()
+    for c in "xyz":
+        p, mean_v = df[f"capsule.{c}_m"].to_numpy(), df[f"capsule.mean_v{c}_mps"].to_numpy()
+        np.testing.assert_allclose(mean_v[1:], np.diff(p) / np.diff(t), rtol=1e-6, atol=1e-10)
+        assert mean_v[0] == df[f"capsule.v{c}_mps"].iloc[0]
+
+
 def test_load_run_errors_and_partial_files(tmp_path, runs):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_run(tmp_path / "nope")

@@ -46,7 +46,8 @@ def add_logging(builder, station: Station, *, out_dir, desired_ports: dict, trac
     ``CapsuleStateSignals`` system."""
     s = station.scenario
     caps = list(station.robots.values())
-    signals = builder.AddSystem(CapsuleStateSignals(caps, with_desired=list(desired_ports)))
+    signals = builder.AddSystem(CapsuleStateSignals(caps, with_desired=list(desired_ports),
+                                                    log_period=1.0 / s.simulation.log_rate))
     builder.Connect(station.output_port("body_poses"), signals.GetInputPort("body_poses"))
     builder.Connect(station.output_port("body_spatial_velocities"), signals.GetInputPort("body_velocities"))
     for n, port in desired_ports.items():

@@ -295,7 +295,7 @@ def test_figures_pick_up_tracking_contact_and_new_columns():
     assert "tracking" in figs["errors"].axes[2].get_title()
     assert figs["contact"].axes[0].get_ylabel() == "force F (mN)"
     other = [ln.get_label() for ax in figs["other_signals"].axes for ln in ax.lines]
-    assert other == ["speed_mps"]
+    assert other == ["speed"]  # the axis says m/s (or mm/s): no SI suffix in the legend
     for fig in figs.values():
         _check_labelled(fig)
 

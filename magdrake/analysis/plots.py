@@ -21,7 +21,7 @@ from .figure_style import (AXIS_COLORS, FIELD_ROWS, KIND_STYLE, MM, QUANTITY_OF_
                            error_frames, legend, needs_rows, new_figure, si_prefix, time_axis, unit_of,
                            vector_panel)
 from .run_data import AXES, TIME, RunData, as_run
-from .statistics import summarize_errors
+from .statistics import run_settle_time, summarize_errors
 
 
 # ---------------------------------------------------------------------------------------------
@@ -108,26 +108,32 @@ def plot_errors(run) -> Figure | None:
     eq = {"control": "eq. 2: true - desired", "tracking": "eq. 1: estimated - true"}
     for (r, k), o in zip(keys, has_o):
         f = frames[(r, k)]
-        s = summarize_errors(f)
+        t_s = run_settle_time(run, r) if k == "control" else 0.0
+        s = summarize_errors(f, t_s)
+        after = f" after {t_s:g} s" if t_s > 0 else ""  # max values from the settle time on, as metrics.json
         t = f[TIME].to_numpy()
         ax = axes[i]
         for a in AXES:
             ax.plot(t, f[f"e_{a}_m"] * MM, color=AXIS_COLORS[a], lw=1.0, alpha=0.85, label=f"$e_{a}$")
         ax.plot(t, f["e_norm_m"] * MM, color="k", lw=1.8, label="|e| (Euclidean)")
         ax.axhline(0.0, color="0.6", lw=0.6)
+        if t_s > 0:
+            ax.axvline(t_s, color="0.4", ls=":", lw=1.2, label="settle time")
         ax.set_ylabel("position error (mm)")
         ax.set_title(f"{r} {k} position error ({eq[k]}): RMS {s['position_rms_m'] * MM:.3g} mm, "
-                     f"max {s['position_max_m'] * MM:.3g} mm", fontsize=10)
+                     f"max{after} {s['position_max_m'] * MM:.3g} mm", fontsize=10)
         legend(ax, ncol=4)
         time_axis(ax, xlabel=False)
         i += 1
         if o:
             ax = axes[i]
             ax.plot(t, f["e_orientation_deg"], color="tab:purple", lw=1.6, label="orientation error")
+            if t_s > 0:
+                ax.axvline(t_s, color="0.4", ls=":", lw=1.2, label="settle time")
             ax.set_ylabel("orientation error (deg)")
             ax.set_ylim(bottom=0.0)
             ax.set_title(f"{r} {k} orientation error: RMS {s['orientation_rms_deg']:.3g} deg, "
-                         f"max {s['orientation_max_deg']:.3g} deg", fontsize=10)
+                         f"max{after} {s['orientation_max_deg']:.3g} deg", fontsize=10)
             legend(ax)
             time_axis(ax, xlabel=False)
             i += 1

@@ -111,31 +111,42 @@ def tracking_errors(run, robot: str, time_range=None) -> pd.DataFrame | None:
     return error_frame(run, robot, "tracking", time_range)
 
 
-def summarize_errors(frame: pd.DataFrame) -> dict:
+def summarize_errors(frame: pd.DataFrame, settle_time_s: float = 0.0) -> dict:
     """Eq. 3 over an :func:`error_frame`: per-axis RMS and max |e|, Euclidean RMS and max,
-    orientation RMS and max (NaN when the frame has no orientation column or no rows)."""
+    orientation RMS and max (NaN when the frame has no orientation column or no rows).  The max
+    values are over the rows at or after ``settle_time_s`` (as metrics.json's), the RMS over all."""
     n = len(frame)
     e = frame[["e_x_m", "e_y_m", "e_z_m"]].to_numpy(float)
     out = dict.fromkeys(SUMMARY_COLUMNS, float("nan"))
     out["samples"] = n
     if n == 0:
         return out
-    stats = pose_error_stats(e, np.zeros_like(e))  # eq. 3 on e = p - p_ref
+    t = frame[TIME].to_numpy(float)
+    after = t >= settle_time_s
+    stats = pose_error_stats(e, np.zeros_like(e), time=t, settle_time_s=settle_time_s)  # eq. 3 on e = p - p_ref
     out.update({f"rms_{a}_m": v for a, v in zip("xyz", stats["position_rms_xyz_m"])})
-    out.update({f"max_{a}_m": float(v) for a, v in zip("xyz", np.max(np.abs(e), axis=0))})
+    if after.any():
+        out.update({f"max_{a}_m": float(v) for a, v in zip("xyz", np.max(np.abs(e[after]), axis=0))})
     out["position_rms_m"], out["position_max_m"] = stats["position_rms_m"], stats["position_max_m"]
     if "e_orientation_deg" in frame:
         ang = frame["e_orientation_deg"].to_numpy(float)
         out["orientation_rms_deg"] = rms(ang)  # eq. 3 on the angles already computed
-        out["orientation_max_deg"] = float(np.max(np.abs(ang)))
+        out["orientation_max_deg"] = float(np.max(np.abs(ang[after]))) if after.any() else float("nan")
     return out
+
+
+def run_settle_time(run, robot: str) -> float:
+    """The settle time metrics.json states for ``robot`` (``settle_time_s``), 0 without one."""
+    v = ((run.metrics or {}).get("robots") or {}).get(robot, {}).get("settle_time_s")
+    return float(v) if isinstance(v, (int, float)) else 0.0
 
 
 def error_summary(run, robots: Sequence[str] | None = None, kinds: Iterable[str] = ERROR_KINDS,
                   time_range=None) -> pd.DataFrame:
     """Eqs. 1-3 summary: one row per (robot, kind) that has a reference and at least one valid
     sample, columns
-    :data:`SUMMARY_COLUMNS` (m, deg).  Index: MultiIndex ``(robot, kind)``; empty frame (same
+    :data:`SUMMARY_COLUMNS` (m, deg); control max values from the run's settle time on
+    (:func:`run_settle_time`), so they equal metrics.json's.  Index: MultiIndex ``(robot, kind)``; empty frame (same
     columns) when nothing is comparable (an open-loop run without trajectory)."""
     run = as_run(run)
     rows, index = [], []
@@ -144,7 +155,7 @@ def error_summary(run, robots: Sequence[str] | None = None, kinds: Iterable[str]
             f = error_frame(run, r, k, time_range)
             if f is None or not len(f):
                 continue
-            rows.append(summarize_errors(f))
+            rows.append(summarize_errors(f, run_settle_time(run, r) if k == "control" else 0.0))
             index.append((r, k))
     mi = pd.MultiIndex.from_tuples(index, names=["robot", "kind"])
     return pd.DataFrame(rows, index=mi, columns=SUMMARY_COLUMNS)
@@ -178,4 +189,4 @@ def unique_labels(runs: Sequence[RunData]) -> list[str]:
 
 
 __all__ = ["error_frame", "control_errors", "tracking_errors", "summarize_errors", "error_summary",
-           "compare_summaries", "unique_labels", "SUMMARY_COLUMNS", "ERROR_KINDS"]
+           "compare_summaries", "unique_labels", "run_settle_time", "SUMMARY_COLUMNS", "ERROR_KINDS"]

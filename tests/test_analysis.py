@@ -344,6 +344,8 @@ def test_comparison_report_shows_both_runs_side_by_side(runs, tmp_path):
     assert cells == [f"{ma['orientation_rms_deg']:.4g}", f"{mb['orientation_rms_deg']:.4g}"]
     assert "<th>demo_rpy40</th><th>demo_rpy20</th>" in text
     assert "robots[capsule].initial_pose.rpy_deg" in text  # the design difference
+    row = re.search(r"<tr><td>capsule trajectory completed</td>.*?</tr>", text).group(0)
+    assert re.findall(r"<td[^>]*>([^<]*)</td>", row)[1:] == ["", "yes", "yes"]  # as in the single-run report
     assert len(_images(text)) == 4
     assert report_main([str(tmp_path / "missing")]) == 2
 

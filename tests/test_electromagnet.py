@@ -106,6 +106,13 @@ def test_saturation_curve():
         assert abs(fe.differential_gain(i) - fd) < 1e-8
     # saturation bounds the core contribution
     assert abs(fe.effective_current(1e3) - (1e3 + (g - 1) * isat)) < 1e-9
+    # far into saturation (cosh(i / I_sat) would overflow): the gain is 1, with no warning
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(fe.differential_gain(np.array([-1e4, 2e3, 1e6])), 1.0)
+        assert fe.current_for_effective(1e4 + (g - 1) * isat) == pytest.approx(1e4, rel=1e-12)
 
 
 def coil_array():

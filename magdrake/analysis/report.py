@@ -398,8 +398,9 @@ def comparison_table(runs: Sequence[RunData], labels: Sequence[str] | None = Non
         # n_targets_reached), so designs compare on their own figures of merit too.
         for robot, entry in (r.metrics.get("robots") or {}).items():
             for key, value in entry.items():
-                if isinstance(value, bool):
-                    value = float(value)
+                if isinstance(value, bool):  # yes / no, as in the single-run report (not 1 / 0)
+                    col[f"{robot} {key.replace('_', ' ')}"] = fmt_value(value)
+                    continue
                 if isinstance(value, (int, float)) and key not in _SUMMARY_ORDER and not key.startswith("position_") \
                         and not key.startswith("orientation_"):
                     col[f"{robot} {key}"] = value

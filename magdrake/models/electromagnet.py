@@ -167,7 +167,10 @@ class Electromagnet:
         i = np.asarray(current, dtype=float)
         if self.saturation_current is None:
             return np.full_like(i, self.core_gain)
-        return 1.0 + (self.core_gain - 1.0) / np.cosh(i / self.saturation_current) ** 2
+        # sech^2 x = 4 e^(-2|x|) / (1 + e^(-2|x|))^2: no overflow (cosh overflows past |x| ~ 710,
+        # far into saturation, where the gain is 1)
+        e = np.exp(-2.0 * np.abs(i / self.saturation_current))
+        return 1.0 + (self.core_gain - 1.0) * 4.0 * e / (1.0 + e) ** 2
 
     # -- fields ----------------------------------------------------------------------------------
     def loop_elements(self):

@@ -286,7 +286,8 @@ def inspect_volume(
     if n_int == 0:
         soft_ok, reason = False, (
             "no interior vertices: a compliant hydroelastic pressure field (zero on the boundary, "
-            "linear per tet) would vanish everywhere; refine_volume_for_soft() or a remesh fixes it"
+            "linear per tet) would vanish everywhere; fix: environment.refine_volume: true in the scenario "
+            "(--set environment.refine_volume=true; Python: refine_volume_for_soft()) or a remesh with interior nodes"
         )
     elif degenerate.any():
         soft_ok, reason = False, f"{int(degenerate.sum())} degenerate tets"
@@ -296,7 +297,7 @@ def inspect_volume(
             reason += (
                 f"; {prob['tets']} tets, {prob['faces']} interior faces and {prob['edges']} "
                 "interior edges have all vertices on the boundary (zero pressure there; "
-                "refine_volume_for_soft() removes them)"
+                "environment.refine_volume: true, or refine_volume_for_soft(), removes them)"
             )
     rep = VolumeReport(
         source=source,

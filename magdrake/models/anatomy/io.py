@@ -401,7 +401,8 @@ def check_soft_volume(vertices: np.ndarray, tets: np.ndarray, *, source: str = "
             "used vertices lie on the boundary surface), so it cannot be used as a soft "
             "(compliant hydroelastic) body: Drake's pressure field is zero on the boundary and "
             "linear in each tet, hence zero everywhere (Drake itself refuses it: 'max distance to "
-            "boundary ... is non-positive'). Refine it (refine_volume_for_soft, or refine=True "
+            "boundary ... is non-positive'). Refine it (in a scenario: environment.refine_volume: true, "
+            "or --set environment.refine_volume=true; in Python: refine_volume_for_soft, or refine=True "
             "when converting), remesh it with interior nodes, or use the surface as a rigid anatomy."
         )
     return n_interior

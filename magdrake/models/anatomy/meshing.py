@@ -20,6 +20,8 @@ Pipeline for tubular anatomies (see docs/anatomies.md for the rationale):
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .sdf import Grid, TubeNetwork, evaluate_on_grid, field_gradient
@@ -113,9 +115,12 @@ def lumen_surface(
     RuntimeError if a surface is not watertight/manifold or an opening does
     not leave exactly one boundary loop.
     """
-    import gpytoolbox
     import trimesh
     from skimage.measure import marching_cubes
+
+    with warnings.catch_warnings():  # gpytoolbox 0.3.8 imports numpy.core / scipy.ndimage.filters names
+        warnings.simplefilter("ignore", DeprecationWarning)  # deprecated there: not the user's to fix
+        import gpytoolbox
 
     if grid_spacing <= 0 or edge_length <= 0:
         raise ValueError(f"grid_spacing and edge_length must be > 0 m, got {grid_spacing}, {edge_length}")

@@ -42,7 +42,7 @@ class CapsuleStateSignals(LeafSystem):
         super().__init__()
         self._robots = list(robots)
         self._with = set(with_desired)
-        self._mean = log_period is not None
+        self._mean = log_period is not None and bool(self._robots)
         cols = []
         for h in self._robots:
             n = h.name

@@ -32,13 +32,24 @@ def _overrides(args) -> list[str]:
 
 
 def _cmd_list(args) -> int:
+    import csv
+    from importlib import resources
+
     from .scenario_io import bundled_scenarios
 
     items = bundled_scenarios()
+    # typical wall time of a headless run at the scenario's duration (benchmarks/scenario_wall_times.py)
+    table = resources.files("magdrake.scenarios").joinpath("wall_times.csv")
+    rows = csv.DictReader(l for l in table.read_text().splitlines() if not l.startswith("#")) if table.is_file() else []
+    wall = {r["scenario"]: float(r["typical_wall_s"]) for r in rows}
     width = max((len(n) for n in items), default=0)
+    print(f"{'scenario'.ljust(width)}  {'run time':>8s}  description  (run time: typical wall time of 'magdrake run' "
+          f"on a 2-core machine)")
     for name, desc in items.items():
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
-        print(f"{name.ljust(width)}  {desc}{mark}")
+        w = wall.get(name)
+        t = "?" if w is None else f"~{w:.0f} s" if w < 90 else f"~{w / 60:.0f} min"
+        print(f"{name.ljust(width)}  {t:>8s}  {desc}{mark}")
     return 0
 
 

@@ -1,5 +1,6 @@
 """The command line: list, check, run, errors without tracebacks, divergence handling."""
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -37,6 +38,10 @@ def test_list_shows_bundled_with_descriptions():
     r = magdrake("list")
     assert r.returncode == 0, r.stderr
     assert "demo_capsule_helmholtz" in r.stdout and "(default)" in r.stdout
+    # every bundled scenario has its measured typical wall time (magdrake/scenarios/wall_times.csv,
+    # benchmarks/scenario_wall_times.py --write): a new scenario needs a row
+    lines = [l for l in r.stdout.splitlines()[1:] if l.strip()]
+    assert lines and all(re.search(r"\s~\d+ (s|min)\s", l) for l in lines), [l for l in lines if "~" not in l]
 
 
 def test_check_ok_and_errors_without_traceback(scenario_file, tmp_path):

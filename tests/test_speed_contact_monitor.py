@@ -95,3 +95,13 @@ def test_no_contact_leaves_zeros_and_no_episode():
     assert np.all(mon.GetOutputPort("contact").Eval(mc) == 0.0)
     s = mon.summary(mc, 1e-3)["box"]
     assert s["collision_count"] == 0 and s["first_contact_time_s"] is None and s["max_contact_force_N"] == 0.0
+
+
+def test_a_tipless_robot_has_no_tip_columns_and_no_tip_metric():
+    # a robot without a tip body (a capsule): no tip_* columns, no tip metric
+    from magdrake.systems.contact_monitor import COLUMNS_NO_TIP
+
+    tipless = ContactMonitor([MonitoredRobot("cap", [1])], [2], 1e-3)
+    assert tipless.columns == [f"cap.{c}" for c in COLUMNS_NO_TIP] and not any("tip" in c for c in tipless.columns)
+    assert tipless.GetOutputPort("contact").size() == len(COLUMNS_NO_TIP)
+    assert "max_tip_contact_force_N" not in tipless.summary(tipless.CreateDefaultContext(), 1e-3)["cap"]

@@ -65,7 +65,8 @@ class ContactMonitor(LeafSystem):
     Input ``contact_results`` (abstract ContactResults of the plant).  Output ``contact``
     (per robot :data:`COLUMNS`, or :data:`COLUMNS_NO_TIP` for a robot without a tip; N / count /
     m; names in ``columns``) holding the values of the last plant step; before the first update
-    (the t = 0 row of a log) it is evaluated from the input, so the first row holds real values.
+    (the t = 0 row of a log) it is evaluated from the input, the contact results the plant
+    reports then (with sampled output ports, Drake's default, none before the first step).
     """
 
     def __init__(self, robots: list[MonitoredRobot], wall_geometry_ids, time_step: float, *, max_faces: int = 8,

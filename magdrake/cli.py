@@ -208,6 +208,11 @@ def _cmd_anatomy(args) -> int:
                              "--voxel-size (metres)") from None
         print(graph.summary() if hasattr(graph, "summary") else f"wrote {args.out}")
         print(f"centerline written to {args.out} (x_m, y_m, z_m, radius_m, branch_id)")
+        if args.report:
+            import json
+
+            Path(args.report).write_text(json.dumps(graph.info.get("pruning", {}), indent=1) + "\n")
+            print(f"pruning report written to {args.report}")
         return 0
     from .models.anatomy.procedural import ANATOMY_NAMES, generate_and_write
 
@@ -300,6 +305,8 @@ def make_parser() -> argparse.ArgumentParser:
                     help="voxel edge in metres (default: 1/8 of the estimated smallest lumen diameter)")
     ac.add_argument("--progress", action="store_true",
                     help="print each stage and its time to stderr (automatic for files >= 10 MB)")
+    ac.add_argument("--report", metavar="FILE.json",
+                    help="also write what was pruned (spurs, points off the wall, radius floor; metres)")
     ag = asub.add_parser("generate", help="regenerate a procedural anatomy (or 'all')")
     ag.add_argument("name")
     ag.add_argument("--out", required=True, help="folder to write the files to")

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .centerline_pruning import mesh_radius_floor, prune_centerline
 from .io import MeshError
 from .voxel_lumen import (
     LATTICE_DIRECTIONS_26,
@@ -512,6 +513,9 @@ def extract_centerline(
     smoothing_voxels: float = 2.0,
     spacing: float | None = None,
     progress=None,
+    final_spur_factor: float = 3.0,
+    wall_fraction: float = 0.25,
+    radius_floor: float | None = None,
 ) -> CenterlineGraph:
     """Centerline graph of a tubular surface mesh in metres (see the module docstring).
 
@@ -522,7 +526,10 @@ def extract_centerline(
     voxel). Post-processing on the exact wall distance D: end tails that reach into a corner of
     the end section are trimmed, junctions are moved to the local maximum of D (centre of the
     largest inscribed ball), points are re-centred in their normal plane, and for ``capped``
-    lumens each end is extended straight to the centre of its opening.
+    lumens each end is extended straight to the centre of its opening. Finally
+    :func:`~magdrake.models.anatomy.centerline_pruning.prune_centerline` removes spurs shorter
+    than ``final_spur_factor`` x their junction radius and points nearer the wall than
+    ``wall_fraction`` x their local radius or below ``radius_floor`` (``info["pruning"]``).
 
     ``progress(stage, seconds, detail)``, if given, is called after each stage: "voxel size",
     "voxelise", "skeletonise", "graph", "prune" and "refine". Bad meshes raise
@@ -661,20 +668,20 @@ def extract_centerline(
                 pts[idx] = nodes[node]
         branches.append(pts)
         bnodes.append((a, b))
-    allp = np.concatenate(branches + [nodes])
-    alld = dist(allp)
-    radii, off = [], 0
-    for pts in branches:
-        radii.append(alld[off:off + len(pts)])
-        off += len(pts)
-    info["removed_spurs"] = removed
+    floor = mesh_radius_floor(v, f, h) if radius_floor is None else float(radius_floor)
+    branches, radii, bnodes, nodes, node_radius, pruned = prune_centerline(  # rules: see module
+        branches, bnodes, nodes, dist, radius_floor=floor, spur_factor=final_spur_factor,
+        wall_fraction=wall_fraction)
+    info["removed_spurs"] = removed + len(pruned.spurs)
+    info["pruning"] = pruned.as_dict()
+    info["notes"].append(pruned.summary())
     report("refine", t0, f"{len(branches)} branches re-centred on the exact wall distance")
     return CenterlineGraph(
         branches=branches,
         radii=radii,
-        branch_nodes=np.array(bnodes, dtype=int).reshape(-1, 2),
+        branch_nodes=bnodes,
         nodes=nodes,
-        node_radius=alld[off:],
+        node_radius=node_radius,
         voxel_size_m=h,
         lumen_mode=mode,
         info=info,

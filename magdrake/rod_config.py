@@ -27,7 +27,7 @@ from .config_fields import config_field as _f
 ROD_CONTROL_KINDS = ["none", "teleoperation", "autonomous"]
 #: Teleoperation input devices: a command file, Meshcat keyboard/sliders, or the scripted
 #: operator that aims at the anatomy's targets (used to produce the bundled replay files).
-ROD_INPUTS = ["replay", "keyboard", "operator"]
+ROD_INPUTS = ["replay", "keyboard", "operator", "navigator"]
 
 
 @dataclass
@@ -166,6 +166,15 @@ class RodControlConfig:
     operator_dwell: float = _f(0.5, "s", "operator's pause at a reached target and after retracting", min=0.0,
                                max=1e4, why="within the duration range")
 
+    # Navigator (input 'navigator': plans on the centerline graph, retries; models/navigation.py);
+    # it also uses operator_retract_speed, operator_home_insertion, operator_target_timeout (per try)
+    # and operator_dwell.
+    navigator_max_tries: int = _f(3, "", "navigator's tries per target (each after a retraction behind the carina)",
+                                  min=1, max=20, why="a bounded number of retries")
+    navigator_stall_length: float = _f(0.01, "m", "navigator: insertion over which the tip must progress along the "
+                                       "plan by a quarter of it, else it has stalled", gt=0.0, min=1e-4, max=1.0,
+                                       why="from 0.1 mm to 1 m")
+
     def validate(self):
         """Cross-field checks at load time (the command file is parsed here too)."""
         out = []
@@ -197,8 +206,8 @@ class RodControlConfig:
                     if table.direction_kind != self.steering:
                         out.append(f"replay_file: its direction columns are {table.direction_kind} directions but "
                                    f"steering is '{self.steering}'")
-        if self.kind == "teleoperation" and self.input == "operator" and self.steering != "field":
-            out.append("steering: the scripted operator commands field directions; use steering 'field'")
+        if self.kind == "teleoperation" and self.input in ("operator", "navigator") and self.steering != "field":
+            out.append(f"steering: the {self.input} commands field directions; use steering 'field'")
         if self.kind == "autonomous":
             if self.steering != "heading":
                 out.append("steering: autonomous mode steers the tip heading; use steering 'heading'")

@@ -210,3 +210,28 @@ def test_bad_settings_are_refused():
     with pytest.raises(ValueError, match="at least one target"):
         Navigator([], y_anatomy(), axis=[0, 0, 1], speed=0.01, retract_speed=0.01, radius=0.003, home=0,
                   max_insertion=1, field_magnitude=0.003)
+
+
+# ----------------------------------------------------------------------------------------------
+# the Drake input device, one short simulated run
+# ----------------------------------------------------------------------------------------------
+def test_navigator_drives_the_bronchoscope_and_reports_per_target(tmp_path):
+    from magdrake.runner import run_scenario
+    from magdrake.scenario_io import load_scenario
+
+    s = load_scenario("case1_bronchoscopy_basic_reference_stiffness")
+    assert s.rod_control.input == "navigator"
+    s.simulation.duration = 1.0
+    m = run_scenario(s, tmp_path / "run")
+    assert m["status"] == "ok", m.get("message")
+    r = m["robots"]["bronchoscope"]
+    nav = r["navigator"]
+    assert [x["target"] for x in nav] == ["target_1", "target_2", "target_3", "target_4"]
+    assert all(x["reached"] is False and x["limit"] == "time (run ended)" for x in nav)  # 1 s is short
+    import pandas as pd
+
+    cmd = pd.read_csv(tmp_path / "run" / "commands.csv")
+    assert cmd["insertion_m_per_s"].abs().max() <= s.rod_control.max_insertion_speed + 1e-12
+    d = cmd[["field_x", "field_y", "field_z"]].to_numpy()
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0)
+    assert r["max_insertion_m"] <= s.rod_control.max_insertion + 1e-6

@@ -426,6 +426,12 @@ def _connect_controller(builder, station, scenario, setup, wiring, specs, *, cur
         source = rcs.KeyboardCommandSource(meshcat, period, axis, basis, speed=rc.insertion_speed,
                                            max_speed=rc.max_insertion_speed, angle_step_deg=rc.key_angle_step_deg,
                                            direction_kind=kind, initial_command=u0)
+    elif rc.input == "navigator":  # plans on the centerline graph and retries (models/navigation.py)
+        anatomy, X_WA = geometry_anatomy(scenario)
+        source = rcs.make_navigator(
+            period, anatomy, X_WA, list(wiring.targets), axis, rc, max_insertion=min(q_max, L),
+            home=rc.operator_home_insertion if rc.operator_home_insertion >= 0 else cfg.initial_insertion,
+            magnet_names=[m.name for m in station.magnets], magnet=wiring.magnet_names[n], initial_command=u0)
     else:  # operator
         if not wiring.targets:
             raise ValueError("rod_control.input: 'operator' aims at anatomy targets; set rod_control.anatomy")
@@ -445,6 +451,8 @@ def _connect_controller(builder, station, scenario, setup, wiring, specs, *, cur
     wiring.recorder = recorder
     if source.HasInputPort("tip_state"):
         builder.Connect(tip.get_output_port(), source.GetInputPort("tip_state"))
+    if source.HasInputPort("magnet_field"):
+        builder.Connect(station.output_port("magnet_field"), source.GetInputPort("magnet_field"))
 
     drive = builder.AddSystem(rcs.InsertionDrive(
         plant, h, period=period, offset=dt, mode=mode, max_speed=rc.max_insertion_speed, q_min=rc.min_insertion,
@@ -722,6 +730,8 @@ def rod_metrics(sim, data: np.ndarray, columns: list[str]) -> dict:
             e["targets_reached"] = reached
             e["n_targets_reached"] = len(reached)
             e["target_radius_m"] = wiring.target_radius
+            if getattr(wiring.source, "last_report", None) is not None:  # rod_control.input 'navigator'
+                e["navigator"] = wiring.source.last_report
         if n == wiring.controlled:
             hd = get([f"{n}.desired_heading_{c}" for c in "xyz"])
             h = get([f"{n}.tip_heading_{c}" for c in "xyz"])

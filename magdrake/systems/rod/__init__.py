@@ -61,6 +61,7 @@ from .directions import angle_deg, bend_direction
 from .input_devices import (CommandSource, KeyboardCommandSource, OperatorCommandSource, PathFollowingSource,
                             ReplayCommandSource)
 from .insertion_drive import InsertionDrive
+from .navigator import NavigatorCommandSource, make_navigator
 from .ports import COMMAND_SIZE, TIP_STATE_SIZE
 from .recorder import CommandRecorder
 from .signals import RodSignals, RodSignalSpec
@@ -80,6 +81,8 @@ __all__ = [
     "KeyboardCommandSource",
     "OperatorCommandSource",
     "PathFollowingSource",
+    "NavigatorCommandSource",
+    "make_navigator",
     "InsertionDrive",
     "RodTipState",
     "TipGeometry",

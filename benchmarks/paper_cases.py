@@ -49,24 +49,24 @@ class Case:
 CASES = [
     Case("validation1/true", "Validation I (phantom)", "validation1_phantom", "true", "rod_targets",
          "teleoperated along one recorded trajectory; sim vs experiment RMS 3.18 mm, 3.02 deg",
-         "every outlet, 29 G, zero force", NAV + ["simulation.duration=150"]),
+         "every outlet, 29 G, zero force", NAV + ["simulation.duration=120"]),
     Case("validation1/reference", "Validation I (phantom)", "validation1_phantom_reference_stiffness", "reference",
          "rod_targets", "teleoperated along one recorded trajectory; sim vs experiment RMS 3.18 mm, 3.02 deg",
          "every outlet, 29 G, zero force"),
     Case("validation2/true", "Validation II (capsule, H-M coils)", "validation2_capsule_hm_coils", "true",
          "validation2", "sim vs experiment RMS 3.20 mm, 5.04 deg"),
     Case("case1_basic/true", "Use case I, basic (12 G, 0.03 A m^2)", "case1_bronchoscopy_basic", "true",
-         "rod_targets", "target 1 reached; max bending 55 deg", "", NAV + ["simulation.duration=240"]),
+         "rod_targets", "target 1 reached; max bending 55 deg", "", NAV + ["simulation.duration=120"]),
     Case("case1_basic/reference", "Use case I, basic (12 G, 0.03 A m^2)",
          "case1_bronchoscopy_basic_reference_stiffness", "reference", "rod_targets",
          "target 1 reached; max bending 55 deg", "target 1"),
     Case("case1_design1/true", "Use case I, design 1 (24 G, 0.03 A m^2)", "case1_bronchoscopy_design1", "true",
-         "rod_targets", "targets 1-3 reached; max bending 85 deg", "", NAV + ["simulation.duration=240"]),
+         "rod_targets", "targets 1-3 reached; max bending 85 deg", "", NAV + ["simulation.duration=120"]),
     Case("case1_design1/reference", "Use case I, design 1 (24 G, 0.03 A m^2)",
          "case1_bronchoscopy_design1_reference_stiffness", "reference", "rod_targets",
          "targets 1-3 reached; max bending 85 deg", "targets 1-3"),
     Case("case1_design2/true", "Use case I, design 2 (24 G, 0.05 A m^2)", "case1_bronchoscopy_design2", "true",
-         "rod_targets", "all four targets reached", "", NAV + ["simulation.duration=240"]),
+         "rod_targets", "all four targets reached", "", NAV + ["simulation.duration=120"]),
     Case("case1_design2/reference", "Use case I, design 2 (24 G, 0.05 A m^2)",
          "case1_bronchoscopy_design2_reference_stiffness", "reference", "rod_targets",
          "all four targets reached", "all four targets"),
@@ -289,9 +289,9 @@ VARIANTS_TEXT = """## Variants: each difference from the true-stiffness scenario
 |---|---|---|---|---|
 | case1_bronchoscopy_{basic,design1,design2}_reference_stiffness | `robots[0].youngs_modulus` | 100 MPa | 6.25 MPa (E/16) | reference_implementation_notes.md, Pitfalls: its catheter bending stiffness is 1/16 of the specified tube's (a radius halved twice) |
 | same | `rod_control.input` | replay of the scripted operator | navigator | issue 17, Required 1 (the paper's operator is a human with a haptic device) |
-| same | `simulation.duration` | 24 s | 240 s | four targets with up to three tries each |
+| same | `simulation.duration` | 24 s | 120 s | four targets with up to three tries each |
 | validation1_phantom_reference_stiffness | `robots[0].youngs_modulus` | 120 MPa (paper Table I) | 7.5 MPa (E/16) | as above |
-| same | `rod_control.input`, duration | replay, 40 s | navigator, 150 s | three outlets with retries |
+| same | `rod_control.input`, duration | replay, 40 s | navigator, 120 s | three outlets with retries |
 | case2_aortic_eight_coils_reference_stiffness | `robots[0].youngs_modulus` | 160 MPa (reference scene) | 10 MPa (E/16) | as above |
 | same | coils | cored, 30 mm winding radius, 850 turns, 35 A, loop model | air core, 0.05 m radius, 100 turns, point dipole, 1e5 A limit | reference_implementation_notes.md: scene parameters (radius, turns, centres, axes) and Pitfalls (air-core point dipoles, unconstrained pseudo-inverse asking ~50 kA) |
 

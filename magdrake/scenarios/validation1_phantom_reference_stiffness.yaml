@@ -6,12 +6,12 @@
 #   "Pitfalls"), so E/16 gives its E I with our true section.
 # - rod_control.input navigator instead of the recorded replay (the paper's user teleoperated one
 #   trajectory with a keyboard; our goal is every outlet, with the paper's 29 G and zero force).
-# - duration 150 s: three outlets with retries.
+# - duration 120 s: three outlets with retries.
 # Field (29 G), force (zero, eq. 32), 17.5 A m^2 actuating magnet, 20 Hz, friction 0.1: the paper's.
 name: validation1_phantom_reference_stiffness
 description: "catheter in the planar phantom, 29 G open-loop field, zero force: the reference simulator's E I (E/16), navigator to each outlet (paper validation I, reference stiffness)"
 simulation:
-  duration: 150.0  # three outlets, up to three tries each
+  duration: 120.0  # three outlets, up to three tries each
   control_rate: 20.0
   log_rate: 40.0
 plant_config: {time_step: 0.002}

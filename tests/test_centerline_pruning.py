@@ -218,3 +218,23 @@ def test_tree_with_planted_spurs():
     p, _, _ = g.points()
     dev = np.min([seg_distance(p, np.zeros(3), e) for e in ends], axis=0)
     assert np.median(dev) < 0.15 * r
+
+
+def test_cli_prints_and_writes_what_was_pruned(tmp_path, capsys):
+    import json
+
+    from magdrake.cli import main
+
+    mesh = swept_tube(0.03, lambda z, p: R0 * (1 + 0.15 * np.sin(2 * np.pi * z / 0.006) * np.cos(3 * p)),
+                      n_s=70, n_phi=36)
+    src = tmp_path / "tube.stl"
+    mesh.export(src)
+    code = main(["anatomy", "centerline", str(src), "--out", str(tmp_path / "c.csv"),
+                 "--report", str(tmp_path / "pruned.json")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "pruned" in out and "radius floor" in out
+    rep = json.loads((tmp_path / "pruned.json").read_text())
+    assert set(rep) >= {"spurs_removed", "spurs", "points_moved", "points_removed", "radius_floor_m"}
+    assert rep["spurs_removed"] == len(rep["spurs"])
+    assert rep["radius_floor_m"] > 0

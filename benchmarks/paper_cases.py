@@ -243,6 +243,24 @@ def run_case(case: Case, runs: Path, reuse: bool) -> tuple[dict | None, str, flo
     return m, "run here", time.process_time() - c0
 
 
+#: Figures documented earlier, shown (labelled as such) for a case not run in this session.
+DOCUMENTED = {
+    "validation1/true": "scripted operator (not the navigator): only outlet_upper reached (0.8 mm); lower outlets "
+                        "missed by 23 and 48 mm (issue 17, measured before the navigator)",
+    "case1_basic/true": "scripted operator (not the navigator): 0 targets, max bending 38.9 deg (issue 17)",
+    "case1_design1/true": "scripted operator (not the navigator): 0 targets, max bending 39.3 deg (issue 17)",
+    "case1_design2/true": "scripted operator (not the navigator): 0 targets, max bending 39.8 deg (issue 17)",
+    "case2_three/true": "lateral 34.2 mm RMS (59.3 max), heading 57.8 deg RMS, wall force max 669 mN "
+                        "(docs/tracking_systems.md, 2026-12-13)",
+    "case2_six/true": "lateral 1.44 mm RMS (3.07 max), heading 11.3 deg RMS, no wall contact "
+                      "(docs/tracking_systems.md, 2026-12-13)",
+    "case2_eight/true": "lateral 56.9 mm RMS (102.8 max), heading 103.5 deg RMS, wall force max 465 mN: the coils "
+                        "that fit cannot give the 33 mT this tube needs (docs/tracking_systems.md, 2026-12-13)",
+    "case3_single/true": "1.58 mm RMS (7.5 max), singularity event from 6.98 s (docs/capsules.md)",
+    "case3_dual/true": "0.59 mm RMS (1.6 max), no singularity (docs/capsules.md)",
+    "case3_two_capsules/true": "0.365 / 0.372 mm RMS (docs/capsules.md)",
+}
+
 EXPLAIN = {
     "validation1": "The paper compares one teleoperated trajectory with its experiment (no experiment data here); "
                    "our measure is whether the navigator reaches each outlet with the paper's 29 G and zero force.",
@@ -341,7 +359,8 @@ def main(argv=None) -> int:
         elif (out / "metrics.json").is_file() and (args.reuse or args.no_run):
             m, note = json.loads((out / "metrics.json").read_text()), f"reused {out.name}"
         if m is None:
-            text = "not run in this session"
+            text = "not run in this session" + (f"; documented before: {DOCUMENTED[case.key]}"
+                                                if case.key in DOCUMENTED else "")
         else:
             try:
                 text = figures(case, m, out)

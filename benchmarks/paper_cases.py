@@ -208,7 +208,11 @@ def validation2_figures(m, run_dir: Path) -> str:
 
 
 def figures(case: Case, m: dict, run_dir: Path) -> str:
-    if m.get("status") != "ok":
+    nav = _rod(m).get("navigator") or []
+    finished = bool(nav) and all(x.get("limit") != "time (run ended)" for x in nav)
+    if m.get("status") == "interrupted" and finished:  # stopped (SIGINT) once the navigator was done
+        head = f"(stopped at {m.get('sim_time_s', float('nan')):.0f} s, the navigator done) "
+    elif m.get("status") != "ok":
         head = f"status {m.get('status')}: {m.get('message', '')[:120]}. "
     else:
         head = ""
@@ -319,8 +323,10 @@ A m^2, tip 0.03 / 0.05 A m^2; validation I: 29 G, 17.5 A m^2), as the issues giv
 
 
 def goal_met(case: Case, m: dict | None) -> str:
-    if m is None or not case.goal:
+    if not case.goal:
         return "-"
+    if m is None:
+        return "not run"
     r = _rod(m)
     nav = r.get("navigator") or []
     reached = {x["target"] for x in nav if x["reached"]}
@@ -346,6 +352,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reuse", action="store_true", help="take figures from finished results folders")
     ap.add_argument("--no-run", action="store_true", help="only reuse; list cases without results as not run")
     ap.add_argument("--write-doc", action="store_true", help="rewrite docs/paper_comparison.md")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="simulated seconds of the cases run now (default: each scenario's; shown in the table)")
     args = ap.parse_args(argv)
     runs = Path(args.runs)
     runs.mkdir(parents=True, exist_ok=True)
@@ -355,6 +363,9 @@ def main(argv=None) -> int:
         out = runs / case.key.replace("/", "__")
         m, note, cpu = None, "not run", float("nan")
         if chosen and not args.no_run:
+            if args.duration is not None:
+                case.overrides = [o for o in case.overrides if not o.startswith("simulation.duration=")] + [
+                    f"simulation.duration={args.duration:g}"]
             m, note, cpu = run_case(case, runs, args.reuse)
         elif (out / "metrics.json").is_file() and (args.reuse or args.no_run):
             m, note = json.loads((out / "metrics.json").read_text()), f"reused {out.name}"
@@ -377,7 +388,13 @@ def main(argv=None) -> int:
     if args.write_doc:
         import platform
 
-        machine = f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}"
+        model = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                      if ln.startswith("model name")), platform.processor() or "cpu") \
+            if Path("/proc/cpuinfo").is_file() else (platform.processor() or "cpu")
+        import os
+
+        machine = (f"{model}, {os.cpu_count()} cores (shared with other jobs while these runs ran), "
+                   f"Python {platform.python_version()}")
         write_doc(rows, REPO / "docs" / "paper_comparison.md", machine)
         print(f"wrote {REPO / 'docs' / 'paper_comparison.md'}")
     return 0

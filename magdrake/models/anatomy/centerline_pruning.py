@@ -115,16 +115,15 @@ def _push_off_wall(pts, idx, r_loc, dist, n_iter=5, n_dirs=12):
     for _ in range(n_iter):
         q = p[idx]
         d0 = dist(q)
-        cands, ds = [q], [d0]
+        cands = [q]
         for scale in (0.5, 1.0):
             rad = np.maximum(scale * 0.5 * r_loc[idx], 0.5 * d0)[:, None]
             for a in ang:
-                c = q + rad * (np.cos(a) * n1 + np.sin(a) * n2)
-                cands.append(c)
-                ds.append(dist(c))
-        ds = np.stack(ds)  # (1 + 2 n_dirs, k)
+                cands.append(q + rad * (np.cos(a) * n1 + np.sin(a) * n2))
+        cands = np.stack(cands)  # (1 + 2 n_dirs, k, 3): one distance query for all probes
+        ds = np.concatenate([d0, dist(cands[1:].reshape(-1, 3))]).reshape(len(cands), len(idx))
         best = np.argmax(ds, axis=0)
-        p[idx] = np.stack(cands)[best, np.arange(len(idx))]
+        p[idx] = cands[best, np.arange(len(idx))]
     return p
 
 
@@ -177,6 +176,7 @@ def prune_centerline(branches, branch_nodes, nodes, dist, *, radius_floor: float
                 break
 
     # rule 1 (and 3 for whole branches): spurs
+    dcache: dict = {}  # edge key -> D along it (edges are immutable; merges make new keys)
     while True:
         merge_degree_two()
         deg = degrees()
@@ -189,7 +189,9 @@ def prune_centerline(branches, branch_nodes, nodes, dist, *, radius_floor: float
             else:
                 continue
             length = float(_arc(p)[-1])
-            d = dist(p)
+            d = dcache.get(k)
+            if d is None:
+                d = dcache[k] = dist(p)
             inner = d[1:-1] if len(d) > 2 else d
             if length < spur_factor * node_d[junc]:
                 spurs.append((length, k, "shorter than spur_factor x junction radius", d, junc))

@@ -63,6 +63,7 @@ from .gamepad import GamepadCommandSource, gamepad_command
 from .input_devices import (CommandSource, KeyboardCommandSource, OperatorCommandSource, PathFollowingSource,
                             ReplayCommandSource)
 from .insertion_drive import InsertionDrive
+from .navigator import NavigatorCommandSource, make_navigator
 from .ports import COMMAND_SIZE, TIP_STATE_SIZE
 from .recorder import CommandRecorder
 from .signals import RodSignals, RodSignalSpec
@@ -84,6 +85,8 @@ __all__ = [
     "gamepad_command",
     "OperatorCommandSource",
     "PathFollowingSource",
+    "NavigatorCommandSource",
+    "make_navigator",
     "InsertionDrive",
     "RodTipState",
     "TipGeometry",

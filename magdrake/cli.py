@@ -87,6 +87,12 @@ def _cmd_check(args) -> int:
             Eh = tissue_hydroelastic_modulus(env.youngs_modulus, env.poisson_ratio, thickness=h)
             line += f", E {env.youngs_modulus:.3g} Pa -> hydroelastic modulus {Eh:.3g} Pa"
         print(line)
+    if env.model == "deformable":  # the FEM patch (docs/deformable.md)
+        from .builders.deformable import build_deformable_mesh
+
+        v, t, walls, fixed, _ = build_deformable_mesh(env)
+        print(f"  deformable FEM tissue: {len(t)} tets, {len(v)} vertices (target {env.deformable.target_elements}), "
+              f"{env.deformable.material_model}, held: {env.deformable.hold}")
     return 0
 
 

@@ -125,6 +125,8 @@ def load_environment_anatomy(env) -> Anatomy | None:
 
 def contact_method(env, anatomy: Anatomy) -> str:
     """The contact method ``env.contact_method`` resolves to (auto: by ``env.model``)."""
+    if env.model == "deformable":
+        return "deformable_fem"
     if env.contact_method != "auto":
         return env.contact_method
     return "hydroelastic_tissue" if env.model == "soft" else "hydroelastic_wall"
@@ -144,6 +146,13 @@ def check_environment(env) -> list[str]:
 def _check_environment(env) -> list[str]:
     out = []
     a = env.anatomy
+    if env.model == "deformable":
+        if a == "none":
+            out.append("model: 'deformable' needs an anatomy ('floor' or one with an inner wall surface)")
+        if env.contact_method != "auto":
+            out.append(f"contact_method: '{env.contact_method}' does not apply to model 'deformable' (FEM contact); use 'auto'")
+        if not env.fixed:
+            out.append("fixed: a deformable anatomy is held by its boundary; set fixed: true")
     if a in SPECIAL:
         if env.volume:
             out.append(f"volume: a tissue volume needs a mesh anatomy, but anatomy is '{a}'")

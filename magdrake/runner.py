@@ -336,6 +336,9 @@ def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path, state: dic
         if mon is not None and sim_context is not None:
             for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.plant_config.time_step).items():
                 metrics["robots"].setdefault(name, {}).update(c)
+        tm = getattr(sim.handles.get("environment"), "tissue_monitor", None)  # FEM tissue
+        if tm is not None and sim_context is not None:
+            metrics["tissue"] = tm.summary(tm.GetMyContextFromRoot(sim_context))
     except Exception as exc:  # never lose the run over a metrics problem
         metrics["events"].append({"time": metrics["sim_time_s"], "kind": "metrics",
                                   "detail": f"could not compute metrics: {exc}"})

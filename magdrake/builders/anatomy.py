@@ -57,6 +57,8 @@ class EnvironmentSetup:
     geometry_ids: list = field(default_factory=list)
     sheaths: list = field(default_factory=list)
     max_chunk: float = float("inf")
+    tissue: object = None             # FEM tissue (environment.model: deformable): a DeformableTissue
+    tissue_monitor: object = None     # its TissueMonitor, added with the contact monitor
 
     def lock_sheaths(self, plant_context) -> int:
         """Lock the rod joints behind the entry plane (once, with the initial state set)."""
@@ -129,6 +131,10 @@ def add_environment_anatomy(plant, scene_graph, env, *, rods: dict, capsules: di
     from ..plant.anatomy_contact import ContactMaterial, SheathLock, material_proximity_properties, obj_text, add_anatomy_contact
     from ..plant.capsule import pose_to_transform
 
+    if env.model == "deformable":  # a FEM tissue patch (magdrake.builders.deformable, docs/deformable.md)
+        from .deformable import add_deformable_environment
+
+        return add_deformable_environment(plant, scene_graph, env, rods=rods, capsules=capsules)
     anat = load_environment_anatomy(env)
     method = contact_method(env, anat)
     X_WA = pose_to_transform(env.pose)

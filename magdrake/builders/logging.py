@@ -36,6 +36,15 @@ def add_contact_monitor(builder, station: Station):
     sys_ = builder.AddSystem(ContactMonitor(mon, station.env_setup.geometry_ids, station.scenario.plant_config.time_step))
     sys_.set_name("contact_monitor")
     builder.Connect(station.output_port("contact_results"), sys_.GetInputPort("contact_results"))
+    if getattr(station.env_setup, "tissue", None) is not None:  # FEM tissue: displacement and strain
+        from ..systems.tissue_monitor import TissueMonitor
+
+        s = station.scenario
+        tm = builder.AddSystem(TissueMonitor(station.env_setup.tissue, 1.0 / s.simulation.log_rate,
+                                             normal=station.env_setup.contact.normal))
+        tm.set_name("tissue_monitor")
+        builder.Connect(station.output_port("deformable_body_configuration"), tm.GetInputPort("configuration"))
+        station.env_setup.tissue_monitor = tm
     return sys_
 
 
@@ -87,6 +96,9 @@ def add_logging(builder, station: Station, *, out_dir, desired_ports: dict, trac
         extra.append(("allocation", cols, loop.allocation.GetOutputPort("diagnostics")))
     if contact_monitor is not None:
         extra.append(("contact", contact_monitor.columns, contact_monitor.GetOutputPort("contact")))
+    tissue = getattr(station.env_setup, "tissue_monitor", None)  # environment.model: deformable
+    if tissue is not None:
+        extra.append(("tissue", tissue.columns, tissue.GetOutputPort("tissue")))
     logger = builder.AddSystem(CsvLogger(os.devnull if out_dir is None else Path(out_dir) / "timeseries.csv",
                                          groups + [(g, cols) for g, cols, _ in extra], s.simulation.log_rate))
     logger.set_name("csv_logger")

@@ -20,7 +20,7 @@ def add_floor(plant, env: sc.EnvironmentConfig) -> list:
     """The ``floor`` anatomy: a 0.4 m x 0.4 m x 5 mm tissue plate whose top face is the z = 0
     plane of ``environment.pose``.  Returns its collision geometry ids ([] for other anatomies,
     which :func:`add_anatomy` adds once the robots exist)."""
-    if env.anatomy != "floor":
+    if env.anatomy != "floor" or env.model == "deformable":  # deformable floor: a FEM slab (add_anatomy)
         return []
     X = pose_to_transform(env.pose) @ RigidTransform([0.0, 0.0, -0.0025])
     props = contact_properties(env.contact_stiffness, env.hunt_crossley_dissipation, env.friction)
@@ -60,7 +60,7 @@ def add_rods(plant, scene_graph, s: sc.Scenario):
 
 def add_anatomy(plant, scene_graph, s: sc.Scenario, robots: dict, rod_setup):
     """The scenario's anatomy with its contact model (magdrake.builders.anatomy); None for none/floor."""
-    if s.environment.anatomy in ("none", "floor"):
+    if s.environment.anatomy == "none" or (s.environment.anatomy == "floor" and s.environment.model != "deformable"):
         return None
     from .anatomy import add_environment_anatomy
 

@@ -246,6 +246,8 @@ def _export_plant_ports(builder, st: Station) -> None:
     builder.ExportOutput(plant.get_state_output_port(), "state")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(sg.get_query_output_port(), "query_object")
+    if plant.deformable_model().num_bodies():  # FEM tissue (environment.model: deformable)
+        builder.ExportOutput(plant.get_deformable_body_configuration_output_port(), "deformable_body_configuration")
     poses = builder.AddSystem(RobotPoses(list(st.robots.values())))
     poses.set_name("robot_poses")
     builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port(0))

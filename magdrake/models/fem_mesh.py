@@ -3,6 +3,9 @@
 * :func:`box_tet_mesh`: a structured box of ``nx x ny x nz`` cells, each split into 6 tets
   (Kuhn subdivision along the main diagonal: conforming, every tet positively oriented), with
   optional geometric grading towards a point (finer under an indenter, coarser far away).
+* :func:`wall_patch_mesh`: a patch of a tissue wall around a point, resampled from the inner wall
+  surface onto a structured grid extruded through the wall thickness, with about a target
+  number of tets (this coarsens a fine anatomy mesh or refines a coarse one).
 * :func:`box_cells_for_count`: the cell counts that give a target element count for a box of
   given size (cells as close to cubes as the aspect ratios allow).
 * :func:`select_patch`: the tets of a mesh whose centroids lie within a radius of a point, with
@@ -18,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["box_tet_mesh", "box_cells_for_count", "graded_coordinates", "select_patch", "refine_tets",
+__all__ = ["box_tet_mesh", "structured_tets", "wall_patch_mesh", "box_cells_for_count", "graded_coordinates", "select_patch", "refine_tets",
            "refine_to_count", "tet_volumes", "orient_tets", "surface_faces", "boundary_vertices", "vtk_text",
            "max_edge_length"]
 
@@ -65,7 +68,15 @@ def box_tet_mesh(size, cells, *, origin=(0.0, 0.0, 0.0), focus=None, ratio=1.0, 
     axes = [graded_coordinates(o[i], o[i] + size[i], n, focus=None if focus is None else focus[i], ratio=ratio)
             for i, n in enumerate((nx, ny, nz))]
     X, Y, Z = np.meshgrid(*axes, indexing="ij")
-    v = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    return structured_tets(np.stack([X, Y, Z], axis=3), mirror=mirror)
+
+
+def structured_tets(nodes: np.ndarray, *, mirror: bool = True):
+    """Tets of a structured hexahedral grid ``nodes`` (nx+1, ny+1, nz+1, 3): 6 per cell (Kuhn,
+    mirrored by cell parity, see :func:`box_tet_mesh`).  Returns (vertices (N, 3), tets (T, 4))."""
+    nodes = np.asarray(nodes, float)
+    nx, ny, nz = (d - 1 for d in nodes.shape[:3])
+    v = nodes.reshape(-1, 3)
     idx = np.arange(v.shape[0]).reshape(nx + 1, ny + 1, nz + 1)
     i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     i, j, k = i.ravel(), j.ravel(), k.ravel()
@@ -74,6 +85,59 @@ def box_tet_mesh(size, cells, *, origin=(0.0, 0.0, 0.0), focus=None, ratio=1.0, 
                         for b in range(8)], axis=1)
     tets = corners[:, _KUHN].reshape(-1, 4)
     return v, orient_tets(v, tets)
+
+
+def wall_patch_mesh(surface_vertices, surface_faces, center, normal, *, half_size, thickness: float,
+                    target_elements: int, layers: int = 2, axis=(1.0, 0.0, 0.0)):
+    """A structured FEM patch of a tissue wall, resampled to about ``target_elements`` tets.
+
+    The inner wall surface (``surface_vertices/faces``, m, e.g. an anatomy's lumen mesh) is
+    sampled on a ``nu x nv`` grid over the square ``[-a, a] x [-b, b]`` (``half_size = (a, b)``)
+    of the plane through ``center`` normal to ``normal`` (the direction from the lumen into the
+    wall), with its first grid axis along ``axis`` projected on the plane: a ray along ``normal``
+    finds the surface under each grid node (the hit nearest the plane).  Each inner point is
+    extruded by ``thickness`` along the local surface normal in ``layers`` layers; each cell is
+    split into 6 tets.  This coarsens or refines any source mesh to the requested count.
+
+    Returns (vertices (N, 3), tets (T, 4), grid index (N, 3) of each vertex (i, j, k), k = 0 on
+    the inner surface, k = layers on the outer one).  Raises ValueError (with the grid node) when
+    a ray misses the surface.
+    """
+    n = np.asarray(normal, float)
+    if not np.linalg.norm(n) > 0:
+        raise ValueError("normal: need a nonzero direction")
+    n = n / np.linalg.norm(n)
+    e1 = np.asarray(axis, float) - (np.asarray(axis, float) @ n) * n
+    if np.linalg.norm(e1) < 1e-9:
+        e1 = np.cross(n, [0.0, 1.0, 0.0]) if abs(n[1]) < 0.9 else np.cross(n, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    a, b = (float(x) for x in half_size)
+    area_cells = target_elements / (6.0 * layers)
+    hcell = np.sqrt(4 * a * b / max(area_cells, 1.0))
+    nu, nv = max(2, int(round(2 * a / hcell))), max(2, int(round(2 * b / hcell)))
+    us, vs = np.linspace(-a, a, nu + 1), np.linspace(-b, b, nv + 1)
+    U, V = np.meshgrid(us, vs, indexing="ij")
+    c = np.asarray(center, float)
+    far = 10.0 * max(a, b, thickness)
+    origins = c + U.reshape(-1, 1) * e1 + V.reshape(-1, 1) * e2 - far * n
+    P = _ray_hits_nearest(np.asarray(surface_vertices, float), np.asarray(surface_faces, np.int64), origins, n,
+                          far, reach=np.hypot(a, b) + thickness)
+    if np.isnan(P).any():
+        r = int(np.nonzero(np.isnan(P[:, 0]))[0][0])
+        raise ValueError(f"patch: no wall surface along the normal under grid node (u, v) = "
+                         f"({U.ravel()[r]:.4g}, {V.ravel()[r]:.4g}) m of the region; make the region smaller")
+    P = P.reshape(nu + 1, nv + 1, 3)
+    du = np.gradient(P, axis=0)
+    dv = np.gradient(P, axis=1)
+    N = np.cross(du, dv)
+    N /= np.linalg.norm(N, axis=2, keepdims=True)
+    N *= np.sign(np.einsum("ijk,k->ij", N, n))[..., None]
+    ks = np.linspace(0.0, 1.0, layers + 1)
+    nodes = P[:, :, None, :] + thickness * ks[None, None, :, None] * N[:, :, None, :]
+    v, t = structured_tets(nodes)
+    I, J, K = np.meshgrid(np.arange(nu + 1), np.arange(nv + 1), np.arange(layers + 1), indexing="ij")
+    return v, t, np.stack([I.ravel(), J.ravel(), K.ravel()], axis=1)
 
 
 def box_cells_for_count(size, target: int, *, min_cells: int = 1):
@@ -134,6 +198,34 @@ def select_patch(v: np.ndarray, t: np.ndarray, center, radius: float):
     remap = -np.ones(len(v), np.int64)
     remap[used] = np.arange(len(used))
     return v[used].copy(), remap[sub], keep
+
+
+def _ray_hits_nearest(sv, sf, origins, n, far, reach):
+    """Per ray ``origins + s n``: the hit on triangles (sv, sf) nearest s = far (NaN: none).
+    Moller-Trumbore, vectorised over the triangles within ``reach`` of the rays' plane centre."""
+    centre = origins.mean(axis=0) + far * n
+    tri = sv[sf]
+    keep = np.linalg.norm(tri.mean(axis=1) - centre, axis=1) < reach + far
+    tri = tri[keep]
+    out = np.full((len(origins), 3), np.nan)
+    if len(tri) == 0:
+        return out
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    pvec = np.cross(n, e2)
+    det = np.einsum("ij,ij->i", e1, pvec)
+    ok = np.abs(det) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    for r, o in enumerate(origins):
+        tvec = o - tri[:, 0]
+        u = np.einsum("ij,ij->i", tvec, pvec) * inv
+        q = np.cross(tvec, e1)
+        v = (q @ n) * inv
+        s = np.einsum("ij,ij->i", e2, q) * inv
+        hit = ok & (u >= -1e-12) & (v >= -1e-12) & (u + v <= 1 + 1e-12)
+        if hit.any():
+            k = np.argmin(np.where(hit, np.abs(s - far), np.inf))
+            out[r] = o + s[k] * n
+    return out
 
 
 def refine_tets(v: np.ndarray, t: np.ndarray):

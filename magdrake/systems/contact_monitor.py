@@ -134,6 +134,23 @@ class ContactMonitor(LeafSystem):
                 depth = float(p_max / gn)
         return fn, ft, depth
 
+    def _deformable_parts(self, info):
+        """(|F.n|, |F - (F.n) n|) of one deformable contact: n the area-weighted mean normal of
+        its contact mesh.  The penetration is not reported: the FEM tissue deforms instead
+        (its displacement is the tissue monitor's)."""
+        Fx, Fy, Fz = info.F_Ac_W().translational().tolist()
+        mesh = info.contact_mesh()
+        nx = ny = nz = 0.0
+        nf = mesh.num_faces()
+        for f in range(0, nf, max(1, nf // self._max_faces)):
+            a = mesh.area(f)
+            u0, u1, u2 = mesh.face_normal(f).tolist()
+            nx, ny, nz = nx + a * u0, ny + a * u1, nz + a * u2
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = (nx / nn, ny / nn, nz / nn) if nn > 0 else (0.0, 0.0, 0.0)
+        Fn = Fx * nx + Fy * ny + Fz * nz
+        return abs(Fn), math.sqrt((Fx - Fn * nx) ** 2 + (Fy - Fn * ny) ** 2 + (Fz - Fn * nz) ** 2)
+
     def _update(self, context, discrete_state):
         vec = discrete_state.get_mutable_vector()
         x = vec.get_mutable_value()
@@ -141,6 +158,15 @@ class ContactMonitor(LeafSystem):
         res = self._results.Eval(context)
         n_pp, n_hy = res.num_point_pair_contacts(), res.num_hydroelastic_contacts()
         now = [[0.0] * 6 for _ in range(n)]
+        n_df = res.num_deformable_contacts()  # FEM tissue (environment.model: deformable)
+        for i in range(n_df):
+            info = res.deformable_contact_info(i)
+            a, b = _gid(info.id_A()), _gid(info.id_B())  # A: the deformable tissue
+            if b not in self._owner or a not in self._wall:
+                continue
+            k, tip = self._owner[b]
+            fn, ft = self._deformable_parts(info)
+            self._add(now[k], tip, fn, ft, 0.0)
         if n_pp or n_hy:
             owner, wall = self._owner, self._wall
             for i in range(n_pp):

@@ -95,9 +95,9 @@ class DeformableConfig:
     hold: str = _f("outer_surface", "", "what is held fixed: outer_surface (the outer face and the rim: fixed "
                    "constraints to the world; for floor: a wall boundary condition under it) or rim (the four "
                    "sides only: wall boundary conditions, cheaper)", choices=["outer_surface", "rim"])
-    robot_modulus: float = _f(1e8, "Pa", "robots' stiff compliant-hydroelastic modulus (Drake's FEM contact stiffness "
-                              "is the rigid side's pressure gradient)", min=1e5, max=1e12,
-                              why="at least ten times soft tissue")
+    robot_modulus: float = _f(1e7, "Pa", "robots' compliant-hydroelastic modulus (Drake's FEM contact stiffness "
+                              "is the rigid side's pressure gradient; 1e8 and up chatter at a 2 ms step)", min=1e5,
+                              max=1e12, why="at least ten times soft tissue")
 
 
 @dataclass

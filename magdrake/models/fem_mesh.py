@@ -93,7 +93,8 @@ def wall_patch_mesh(surface_vertices, surface_faces, center, normal, *, half_siz
 
     The inner wall surface (``surface_vertices/faces``, m, e.g. an anatomy's lumen mesh) is
     sampled on a ``nu x nv`` grid over the square ``[-a, a] x [-b, b]`` (``half_size = (a, b)``)
-    of the plane through ``center`` normal to ``normal`` (the direction from the lumen into the
+    of the plane through ``center`` (a point in the lumen, nearer this wall than any other) normal
+    to ``normal`` (the direction from the lumen into the
     wall), with its first grid axis along ``axis`` projected on the plane: a ray along ``normal``
     finds the surface under each grid node (the hit nearest the plane).  Each inner point is
     extruded by ``thickness`` along the local surface normal in ``layers`` layers; each cell is

@@ -20,7 +20,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "magdrake"
 CONFIG = {"magdrake.scenario", "magdrake.rod_config", "magdrake.config_fields", "magdrake.scenario_io",
-          "magdrake.environment_anatomy"}
+          "magdrake.environment_anatomy", "magdrake.pose_config", "magdrake.environment_config",
+          "magdrake.robot_config", "magdrake.actuator_config", "magdrake.tracking_config", "magdrake.drake_config"}
 #: Config packages: every module in them is config.
 CONFIG_PACKAGES = ("magdrake.scenario_io",)
 
@@ -210,13 +211,6 @@ LONG_MODULES = {
     # One algorithm each (a pipeline whose steps share the voxel grid and its bookkeeping).
     "magdrake/models/anatomy/centerline_extraction.py": "one algorithm: TEASAR medial tree and its refinement",
     "magdrake/models/anatomy/voxel_lumen.py": "one algorithm: the voxelised lumen (capped / inside / cavity)",
-    # The scenario schema: other sessions add fields to it in parallel; split after merging (issue 15).
-    "magdrake/scenario.py": "the scenario dataclasses, to be split after the parallel field additions merge",
-    # Being split under issue 15/16/19.
-    "magdrake/systems/visualization.py": "being split under issue 15/16/19",
-    "magdrake/analysis/plots.py": "being split under issue 15/16/19",
-    "magdrake/builders/rods.py": "being split under issue 15/16/19",
-    "magdrake/models/tracking/measurement.py": "being split under issue 15/16/19",
 }
 
 

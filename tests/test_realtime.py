@@ -76,7 +76,7 @@ def test_cache_location_defaults(monkeypatch, tmp_path):
 def test_cached_bundled_anatomy_equals_the_parsed_files(tmp_path, monkeypatch):
     """A warm load of a bundled anatomy gives the same arrays as parsing its text files."""
     from magdrake import environment_anatomy as ea
-    from magdrake.models.anatomy.procedural import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
     from magdrake.scenario import EnvironmentConfig
 
     monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path))

@@ -29,44 +29,19 @@ The catheter part outside the body (behind the anatomy's entry point) is locked 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from ..environment_anatomy import (CONTACT_METHODS, SPECIAL, bundled_anatomy_names, bundled_target_names,
                                   check_environment, contact_method, load_environment_anatomy, resolve_mesh_file)
 from ..models.anatomy import tet_mesh
 from ..models.anatomy.data_model import Anatomy
+from .environment_setup import EnvironmentSetup
 
 # Loading and load-time checks live in magdrake.environment_anatomy (the config layer uses them);
 # they are re-exported here with the plant side.
 __all__ = ["SPECIAL", "CONTACT_METHODS", "EnvironmentSetup", "resolve_mesh_file", "load_environment_anatomy",
            "check_environment", "contact_method", "add_environment_anatomy", "bundled_anatomy_names",
            "bundled_target_names"]
-
-
-@dataclass
-class EnvironmentSetup:
-    """What :func:`add_environment_anatomy` added (before Finalize); see :meth:`finalize`."""
-
-    anatomy: Anatomy
-    X_WA: object
-    contact: object
-    method: str
-    body: object = None
-    geometry_ids: list = field(default_factory=list)
-    sheaths: list = field(default_factory=list)
-    max_chunk: float = float("inf")
-    tissue: object = None             # FEM tissue (environment.model: deformable): a DeformableTissue
-    tissue_monitor: object = None     # its TissueMonitor, added with the contact monitor
-
-    def lock_sheaths(self, plant_context) -> int:
-        """Lock the rod joints behind the entry plane (once, with the initial state set)."""
-        return sum(sh.lock_all(plant_context) for sh in self.sheaths)
-
-    def between_chunks(self, plant_context) -> int:
-        """Unlock the rod joints that came within a segment of the entry plane."""
-        return sum(sh.update(plant_context) for sh in self.sheaths)
 
 
 def _mass_properties(anat: Anatomy, mass: float):

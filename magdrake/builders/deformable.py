@@ -20,8 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..environment_anatomy import load_environment_anatomy
-from ..models.anatomy.procedural import Anatomy
+from ..models.anatomy.data_model import Anatomy
 from ..models.fem_mesh import box_tet_mesh, wall_patch_mesh
+from .environment_setup import EnvironmentSetup
 
 __all__ = ["DeformableContactSetup", "build_deformable_mesh", "add_deformable_environment"]
 
@@ -99,7 +100,6 @@ def add_deformable_environment(plant, scene_graph, env, *, rods: dict, capsules:
     from ..plant.anatomy_contact import obj_text
     from ..plant.capsule import pose_to_transform
     from ..plant.deformable_tissue import DeformableTissueParams, add_deformable_tissue, set_rigid_contact_for_deformable
-    from .anatomy import EnvironmentSetup
 
     d = env.deformable
     v, t, walls, fixed, anat = build_deformable_mesh(env)

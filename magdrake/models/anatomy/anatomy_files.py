@@ -12,7 +12,8 @@ import numpy as np
 from .data_model import Anatomy, Branch, EntryPoint, Target
 from .params import check_anatomy_name
 
-__all__ = ["write_anatomy", "read_anatomy", "bundled_anatomy_dir", "load_bundled_anatomy"]
+__all__ = ["write_anatomy", "read_anatomy", "read_anatomy_meshes", "anatomy_mesh_files", "bundled_anatomy_dir",
+           "load_bundled_anatomy"]
 
 _FMT = "%.7f"
 

@@ -38,13 +38,14 @@ def _cmd_list(args) -> int:
     from .scenario_io import bundled_scenarios
 
     items = bundled_scenarios()
-    # typical wall time of a headless run at the scenario's duration (benchmarks/scenario_wall_times.py)
+    # typical time of a headless run at the scenario's duration: build + loop CPU time, which is its wall
+    # time on an idle machine (benchmarks/scenario_wall_times.py --write; magdrake/scenarios/wall_times.csv)
     table = resources.files("magdrake.scenarios").joinpath("wall_times.csv")
     rows = csv.DictReader(l for l in table.read_text().splitlines() if not l.startswith("#")) if table.is_file() else []
     wall = {r["scenario"]: float(r["typical_wall_s"]) for r in rows}
     width = max((len(n) for n in items), default=0)
-    print(f"{'scenario'.ljust(width)}  {'run time':>8s}  description  (run time: typical wall time of 'magdrake run' "
-          f"on a 2-core machine)")
+    print(f"{'scenario'.ljust(width)}  {'run time':>8s}  description  (run time: build + simulation of a headless "
+          f"'magdrake run' on an idle 2-core machine, its CPU time; starting Python and writing the report add ~10 s)")
     for name, desc in items.items():
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
         w = wall.get(name)

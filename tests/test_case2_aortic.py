@@ -375,7 +375,7 @@ def test_field_authority_shortfall_on_an_arc():
     import magpylib as magpy
 
     from magdrake.models.electromagnet import Electromagnet
-    from magdrake.builders.rods import field_authority_shortfall
+    from magdrake.builders.rod_feedforward import field_authority_shortfall
 
     R, EI, m = 0.035, 4.63e-5, 0.04
     path = _arch_path(R, 0.05)

@@ -73,7 +73,7 @@ class ContactMonitor(LeafSystem):
                  max_vertices: int = 16):
         super().__init__()
         self.robots = list(robots)
-        self._wall = {_gid(g) for g in wall_geometry_ids}
+        self._wall = {int(g.get_value()) if hasattr(g, "get_value") else int(g) for g in wall_geometry_ids}
         self._owner = {}
         for k, r in enumerate(self.robots):
             for g in r.geometry_ids:

@@ -159,6 +159,7 @@ def build_simulation(scenario: sc.Scenario, out_dir: Path | None, meshcat=None, 
 def _add_view(builder, station: Station, s, meshcat, trajectories, tracking, out_dir, live_plots=None, logger=None):
     from ..systems.visualization import VisualizationPorts, add_visualization
 
+    tissue = getattr(station.env_setup, "tissue", None)  # FEM tissue (environment.model: deformable)
     ports = VisualizationPorts(
         station.output_port("body_poses"), station.output_port("query_object"), station.output_port("contact_results"),
         {g: station.output_port(g) for g in ("magnet_force", "magnet_torque", "magnet_field")},
@@ -168,7 +169,9 @@ def _add_view(builder, station: Station, s, meshcat, trajectories, tracking, out
                              out_dir=out_dir, events=station.events,
                              sensors=tracking["array"] if tracking is not None else None,
                              estimates={tracking["robot"]: tracking["estimator"].GetOutputPort("poses")}
-                             if tracking is not None else None, ports=ports, live_plots=live_plots, logger=logger)
+                             if tracking is not None else None, ports=ports, live_plots=live_plots, logger=logger,
+                             tissue=(tissue, station.output_port("deformable_body_configuration"))
+                             if tissue is not None else None)
 
 
 def set_initial_conditions(sim: Simulation, root_context) -> None:

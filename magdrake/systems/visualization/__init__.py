@@ -36,7 +36,7 @@ Modules: :mod:`.options` (what is drawn), :mod:`.shapes` (geometry, arrows), :mo
 :mod:`.live_feed` (rows for the live plot page), :mod:`.server` (Meshcat on loopback) and
 :mod:`.browser` (headless Chromium).
 """
-from .browser import CHROMIUM_ARGS, find_chromium, meshcat_drawn, screenshot_html
+from .browser import CHROMIUM_ARGS, find_chromium, meshcat_at_time, meshcat_drawn, screenshot_html, screenshot_sequence
 from .live_feed import LivePlotFeed, add_live_feed, live_plot_charts
 from .options import ROOT, FieldGrid, VisualizationOptions
 from .overlay import FieldGridArrows, MagdrakeOverlay, TrackedPoint
@@ -64,7 +64,9 @@ __all__ = [
     "open_meshcat",
     "find_chromium",
     "meshcat_drawn",
+    "meshcat_at_time",
     "screenshot_html",
+    "screenshot_sequence",
     "CHROMIUM_ARGS",
     "ROOT",
     "LivePlotFeed",

@@ -1,5 +1,7 @@
 """Headless Chromium, driven by Playwright: :func:`screenshot_html` renders a page (a replay, the live
-plots) and captures it once a JavaScript condition holds (:func:`meshcat_drawn`)."""
+plots) and captures it once a JavaScript condition holds (:func:`meshcat_drawn`);
+:func:`screenshot_sequence` captures several states of one page load (:func:`meshcat_at_time`:
+a replay paused at a time)."""
 from __future__ import annotations
 
 import asyncio
@@ -109,6 +111,19 @@ def meshcat_drawn(paths: Sequence[str] = (), *, animation: bool = False, min_pix
                              "animation": "true" if animation else "false", "min_pixels": int(min_pixels)}
 
 
+def meshcat_at_time(t: float, paths: Sequence[str] = (), *, min_pixels: int = 200) -> str:
+    """A condition for :func:`screenshot_sequence`: once :func:`meshcat_drawn` (``paths``, with an
+    animation) holds, pause the replay's animation and seek it to ``t`` s (clamped to its
+    duration), then answer true on a later poll (after the viewer has redrawn)."""
+    key = json.dumps(f"seek_{float(t)!r}")
+    return ("(() => { const a = %s; if (a !== true) return a; const s = window.__magdrake_seek = "
+            "window.__magdrake_seek || {}; const k = %s; if (s[k] === undefined) { viewer.animator.pause(); "
+            "viewer.animator.seek(%r); viewer.set_dirty(); s[k] = viewer.renderer.info.render.frame; "
+            "return 'seeking the animation'; } if (viewer.renderer.info.render.frame <= s[k] + 1) "
+            "{ viewer.set_dirty(); return 'redrawing after the seek'; } return true; })()"
+            % (meshcat_drawn(paths, animation=True, min_pixels=min_pixels), key, float(t)))
+
+
 def screenshot_html(url: str, png, *, wait_for: str | None = None, window=(1280, 800), timeout: float = 180.0,
                     wait_timeout: float | None = None, poll: float = 0.25, chromium: str | None = None) -> Path:
     """Render ``url`` (``file://...`` or ``http://127.0.0.1...``) in headless Chromium and save a PNG.
@@ -130,17 +145,37 @@ def screenshot_html(url: str, png, *, wait_for: str | None = None, window=(1280,
     exe = chromium or find_chromium()
     if exe is None:
         raise FileNotFoundError("screenshot_html: Chromium not found (apt-get install chromium)")
+    pngs, _ = screenshot_sequence(url, [(meshcat_drawn() if wait_for is None else wait_for, png)], window=window,
+                                  timeout=timeout, wait_timeout=wait_timeout, poll=poll, chromium=exe)
+    return pngs[0]
+
+
+def screenshot_sequence(url: str, steps: Sequence, *, evaluate: str | None = None, window=(1280, 800),
+                        timeout: float = 180.0, wait_timeout: float | None = None, poll: float = 0.25,
+                        chromium: str | None = None) -> tuple[list, object]:
+    """Several screenshots of one page load: for each ``(wait_for, png)`` of ``steps`` in turn, wait
+    until the JavaScript condition holds (as :func:`screenshot_html`; a condition may change the page,
+    e.g. seek a Meshcat animation, and answer true once it has been drawn), then capture ``png``.
+    ``evaluate``: a JavaScript expression evaluated after the last capture, its (JSON) value
+    returned. Returns ``(png paths, value or None)``; ``timeout`` bounds the whole run and
+    ``wait_timeout`` each wait. Errors as :func:`screenshot_html`."""
+    exe = chromium or find_chromium()
+    if exe is None:
+        raise FileNotFoundError("screenshot_html: Chromium not found (apt-get install chromium)")
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError as e:
         raise ImportError("screenshot_html needs Playwright for Python (pip install playwright; it uses "
                           "the system Chromium and downloads no browser)") from e
-    png = Path(png).resolve()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    if png.exists():
-        png.unlink()
-    args = (url, png, meshcat_drawn() if wait_for is None else str(wait_for), (int(window[0]), int(window[1])),
-            float(timeout), None if wait_timeout is None else float(wait_timeout), float(poll), exe)
+    todo = []
+    for wait_for, png in steps:
+        png = Path(png).resolve()
+        png.parent.mkdir(parents=True, exist_ok=True)
+        if png.exists():
+            png.unlink()
+        todo.append((str(wait_for), png))
+    args = (url, todo, evaluate, (int(window[0]), int(window[1])), float(timeout),
+            None if wait_timeout is None else float(wait_timeout), float(poll), exe)
     try:
         asyncio.get_running_loop()
     except RuntimeError:
@@ -157,17 +192,17 @@ def _allow_loopback_only(route):
         route.abort("blockedbyclient")
 
 
-def _condition_recording_answer(wait_for: str, answer: bool = False) -> str:
+def _condition_recording_answer(wait_for: str, answer: bool | None = False) -> str:
     """A page function evaluating the expression ``wait_for`` (called, if it is a function): true when
-    that is ``true`` or, with ``answer``, the answer as a (never empty) string."""
-    ret = "'answer: ' + String(a)" if answer else "a === true"
+    that is ``true`` or, with ``answer``, the answer as a (never empty) string; ``answer=None``: the
+    value itself."""
+    ret = ("a" if answer is None else "'answer: ' + String(a)") if answer is not False else "a === true"
     return ("() => { let a; try { a = (%s); if (typeof a === 'function') a = a(); } "
             "catch (e) { a = 'the condition threw: ' + e; } return %s; }" % (wait_for, ret))
 
 
-def _screenshot(url, png, wait_for, window, timeout, wait_timeout, poll, exe) -> Path:
+def _screenshot(url, steps, evaluate, window, timeout, wait_timeout, poll, exe) -> tuple[list, object]:
     from playwright.sync_api import Error as PlaywrightError
-    from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
     from playwright.sync_api import sync_playwright
 
     t0 = time.monotonic()
@@ -199,28 +234,43 @@ def _screenshot(url, png, wait_for, window, timeout, wait_timeout, poll, exe) ->
                 page.goto(url, wait_until="load", timeout=left_ms())
             except PlaywrightError as e:
                 raise fail("the page did not load", str(e).splitlines()[0]) from None
-            wait_ms = left_ms() if wait_timeout is None else min(left_ms(), max(1.0, 1e3 * wait_timeout))
-            try:  # polled in the page; the time limit is kept by Playwright's driver even if the page hangs
-                page.wait_for_function(_condition_recording_answer(wait_for), polling=max(1.0, 1e3 * poll),
-                                       timeout=wait_ms)
-            except PlaywrightError as e:
-                try:  # the condition's answer now (once more, so there is one even if no poll had finished)
-                    answer = page.wait_for_function(_condition_recording_answer(wait_for, answer=True),
-                                                    timeout=max(30_000.0, left_ms())).json_value()
-                except PlaywrightError:
-                    answer = "(the page did not answer)"
-                detail = f"last {answer}"
-                if not isinstance(e, PlaywrightTimeoutError):
-                    detail += f"; {str(e).splitlines()[0]}"
-                if errors:
-                    detail += "; " + "; ".join(errors[-5:])
-                raise fail("the wait_for condition was not met", detail) from None
-            try:
-                page.screenshot(path=str(png), type="png", timeout=left_ms())
-            except PlaywrightError as e:
-                raise fail("the screenshot was not taken", str(e).splitlines()[0]) from None
+            for wait_for, png in steps:
+                _wait_and_capture(page, wait_for, png, wait_timeout, poll, left_ms, fail, errors)
+            value = None
+            if evaluate is not None:
+                try:
+                    value = page.evaluate(_condition_recording_answer(evaluate, answer=None))
+                except PlaywrightError as e:
+                    raise fail("the evaluate expression failed", str(e).splitlines()[0]) from None
         finally:
             browser.close()
-    if not png.is_file():
-        raise RuntimeError(f"screenshot_html: no screenshot written to {png}")
-    return png
+    for _, png in steps:
+        if not png.is_file():
+            raise RuntimeError(f"screenshot_html: no screenshot written to {png}")
+    return [png for _, png in steps], value
+
+
+def _wait_and_capture(page, wait_for, png, wait_timeout, poll, left_ms, fail, errors):
+    from playwright.sync_api import Error as PlaywrightError
+    from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
+
+    wait_ms = left_ms() if wait_timeout is None else min(left_ms(), max(1.0, 1e3 * wait_timeout))
+    try:  # polled in the page; the time limit is kept by Playwright's driver even if the page hangs
+        page.wait_for_function(_condition_recording_answer(wait_for), polling=max(1.0, 1e3 * poll),
+                               timeout=wait_ms)
+    except PlaywrightError as e:
+        try:  # the condition's answer now (once more, so there is one even if no poll had finished)
+            answer = page.wait_for_function(_condition_recording_answer(wait_for, answer=True),
+                                            timeout=max(30_000.0, left_ms())).json_value()
+        except PlaywrightError:
+            answer = "(the page did not answer)"
+        detail = f"last {answer}"
+        if not isinstance(e, PlaywrightTimeoutError):
+            detail += f"; {str(e).splitlines()[0]}"
+        if errors:
+            detail += "; " + "; ".join(errors[-5:])
+        raise fail("the wait_for condition was not met", detail) from None
+    try:
+        page.screenshot(path=str(png), type="png", timeout=left_ms())
+    except PlaywrightError as e:
+        raise fail("the screenshot was not taken", str(e).splitlines()[0]) from None

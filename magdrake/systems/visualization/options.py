@@ -69,6 +69,9 @@ class VisualizationOptions:
     trail_period: s between trail points; trail_chunk: points per replayed trail segment.
     readouts / readout_period: slider read-outs and their update period (s); live only.
     field_grid: a :class:`FieldGrid` or None (off).
+    tissue_period: s between redraws of a FEM tissue (environment.model: deformable; each one a
+      frozen snapshot in the replay); tissue_color_scale: the displacement magnitude (m) drawn in
+      full blue (the tissue colour at 0, linear in between; :mod:`.tissue_view`).
     replay: record for :meth:`MeshcatVisualization.save_replay` (None: scenario.outputs.replay).
     replay_fps: recording frame rate.  camera: "robots" (frame the robots and their workspace: the
       desired paths, a rod's reach; a sphere of at least 3 capsule lengths), "scene" (the actuators too),
@@ -90,6 +93,8 @@ class VisualizationOptions:
     readouts: bool = True
     readout_period: float = 0.25
     field_grid: Optional[FieldGrid] = None
+    tissue_period: float = 0.1
+    tissue_color_scale: float = 5.0e-5
     replay: Optional[bool] = None
     replay_fps: float = 30.0
     camera: Optional[str] = "robots"
@@ -120,7 +125,8 @@ class VisualizationOptions:
         return cls(**values)
 
     def __post_init__(self):
-        for name in ("publish_period", "trail_period", "readout_period", "replay_fps", "arrow_clip"):
+        for name in ("publish_period", "trail_period", "readout_period", "replay_fps", "arrow_clip", "tissue_period",
+                     "tissue_color_scale"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"VisualizationOptions.{name}: expected a positive number, got {v!r}")

@@ -17,6 +17,7 @@ from .options import COIL_RGBA, CONTACT_RGBA, PATH_RGBA, ROOT, SENSOR_RGBA, Fiel
 from .live_feed import add_live_feed
 from .overlay import FieldGridArrows, MagdrakeOverlay, TrackedPoint
 from .shapes import MeshcatArrow, coil_loops, sample_trajectory, torus_mesh
+from .tissue_view import TissueView
 
 def _make_anatomy_translucent(plant, scene_graph, alpha: float) -> int:
     """Set the diffuse alpha of the world body's visual geometry (the anatomy) to <= alpha; returns the count."""
@@ -127,6 +128,7 @@ class MeshcatVisualization:
     recording: bool = False
     readouts: list = field(default_factory=list)
     live_feed: object = None
+    tissue: object = None
 
     def save_replay(self, path) -> Path:
         """Stop the recording and write ``meshcat.StaticHtml()`` (self-contained HTML) to ``path``."""
@@ -184,7 +186,7 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
                       trajectories=None, robots=None, out_dir=None, events=None, sensors=None, estimates=None,
                       options: VisualizationOptions | None = None,
                       ports: VisualizationPorts | None = None, live_plots=None,
-                      logger=None) -> MeshcatVisualization:
+                      logger=None, tissue=None) -> MeshcatVisualization:
     """Add the Meshcat view of a magdrake diagram to ``builder`` (after all other connections).
 
     ``plant`` and ``scene_graph`` may sit inside a sub-diagram (a station): ``ports`` then says
@@ -199,6 +201,9 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
     / (n, 3) positions; ``estimates``: robot name -> an estimator's ``poses`` output port (6: p,
     m_hat), drawn in cyan with an ``est err`` read-out. ``out_dir`` is accepted for symmetry with
     the builder (the replay path is chosen by the caller of :meth:`MeshcatVisualization.save_replay`).
+    ``tissue``: ``(DeformableTissue, configuration output port)`` of a FEM tissue: drawn by a
+    :class:`~.tissue_view.TissueView` (displacement colour map, snapshots in the replay) instead
+    of Drake's visualiser (its illustration role is removed).
     ``live_plots``: a :class:`magdrake.live_plots.LivePlotServer` (anything with ``url``,
     ``start_run`` and ``push``) fed by a :class:`~.live_feed.LivePlotFeed` reading what ``logger``
     (the ``CsvLogger``, its inputs connected) reads; the page is linked from the Meshcat controls.
@@ -225,6 +230,8 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
 
     viz = MeshcatVisualization(meshcat, opt, recording=bool(opt.replay))
     _make_anatomy_translucent(plant, scene_graph, opt.anatomy_alpha)
+    if tissue is not None:
+        viz.tissue = _add_tissue_view(builder, plant, scene_graph, meshcat, tissue, opt)
     flat = ports is None
     if flat:
         ports = VisualizationPorts.of_plant(plant, scene_graph, wrench)
@@ -336,6 +343,16 @@ def add_visualization(builder, plant, scene_graph, meshcat, *, scenario=None, wr
         viz.live_feed = add_live_feed(builder, live_plots, logger, period, getattr(scenario, "name", ""))
         link_live_plots(meshcat, live_plots.url)
     return viz
+
+
+def _add_tissue_view(builder, plant, scene_graph, meshcat, tissue, opt):
+    body, port = tissue
+    if scene_graph.model_inspector().GetIllustrationProperties(body.geometry_id) is not None:
+        scene_graph.RemoveRole(plant.get_source_id(), body.geometry_id, Role.kIllustration)
+    view = builder.AddSystem(TissueView(meshcat, body, period=max(opt.tissue_period, opt.publish_period),
+                                        color_scale=opt.tissue_color_scale, recording=bool(opt.replay)))
+    builder.Connect(port, view.GetInputPort("configuration"))
+    return view
 
 
 #: The Meshcat control that links the live plot page (its name is the link's HTML: the controls

@@ -1,0 +1,101 @@
+"""The deformed FEM tissue in Meshcat and in replay.html (issue 18, visualisation).
+
+Independent references: the colour map's closed form; the recorded replay decoded from its own
+HTML (base64 msgpack commands); two headless Chromium screenshots of the same replay, paused at
+t = 0 (the reference mesh: the tissue starts undeformed) and at its end, compared pixel by pixel
+around the capsule's image (its world position projected by the page's own camera).
+"""
+from __future__ import annotations
+
+import base64
+import json
+import re
+
+import numpy as np
+import pytest
+
+from magdrake.systems.visualization import find_chromium, meshcat_at_time, screenshot_sequence
+from magdrake.systems.visualization.tissue_view import TISSUE_FULL_RGB, TISSUE_RGB, displacement_colors
+
+
+def test_displacement_colours_are_linear_then_clipped():
+    u = np.array([[0, 0, 0], [3e-5, 4e-5, 0], [0, 0, 1e-4], [0, 0, -25e-6]])  # |u| = 0, 50, 100, 25 um
+    c = displacement_colors(u, 5e-5)
+    assert np.allclose(c[0], TISSUE_RGB) and np.allclose(c[1], TISSUE_FULL_RGB) and np.allclose(c[2], TISSUE_FULL_RGB)
+    assert np.allclose(c[3], 0.5 * (TISSUE_RGB + TISSUE_FULL_RGB))
+
+
+@pytest.fixture(scope="module")
+def deformable_replay(tmp_path_factory):
+    from magdrake.cli import main
+
+    out = tmp_path_factory.mktemp("fem_replay") / "run"
+    assert main(["run", "case3_dual_arm_deformable", "--duration", "0.6", "--replay", "--quiet",
+                 "--out", str(out)]) == 0
+    return out
+
+
+def _commands(html: str) -> list[bytes]:
+    return [base64.b64decode(b) for b in re.findall(r'base64,([A-Za-z0-9+/=]+)"', html)]
+
+
+def test_replay_holds_tissue_snapshots_revealed_in_turn(deformable_replay):
+    html = (deformable_replay / "replay.html").read_text()
+    cmds = _commands(html)
+    snaps = sorted({m.group() for c in cmds if b"set_object" in c[:40]
+                    for m in re.finditer(rb"/magdrake/tissue/\d{5}", c)})
+    # one snapshot every 0.1 s (VisualizationOptions.tissue_period) from t = 0 to 0.6 s (the one at
+    # 6 x 0.1 = 0.6000000000000001 s may fall past the end)
+    assert len(snaps) in (6, 7), snaps
+    anim = [c for c in cmds if b"set_animation" in c[:40]]
+    assert len(anim) == 1 and all(s in anim[0] for s in snaps)
+    # Drake's own (static in a replay) drawing of the tissue is replaced, not doubled
+    assert not any(b"tissue_fem" in c for c in cmds if b"set_object" in c[:40])
+
+
+def _rgb(png):
+    from PIL import Image
+
+    return np.asarray(Image.open(png).convert("RGB"), float) / 255.0
+
+
+# The capsule's centre projected by the viewer's camera, in CSS pixels of the canvas.
+_CAPSULE_PX = """(() => {
+  let n = viewer.scene_tree;
+  for (const k of ["drake", "illustration", "capsule"]) n = n.children[k];
+  let m = null;
+  n.object.traverse((o) => { if (!m && o.isMesh) m = o; });
+  const v = m.position.clone();
+  m.getWorldPosition(v);
+  v.project(viewer.camera);
+  const c = viewer.renderer.domElement;
+  return [(v.x + 1) / 2 * c.clientWidth, (1 - v.y) / 2 * c.clientHeight];
+})()"""
+
+
+@pytest.mark.skipif(find_chromium() is None, reason="Chromium not installed (/usr/bin/chromium absent)")
+def test_replay_shows_the_wall_deformed_where_the_capsule_presses(deformable_replay, tmp_path):
+    """Acceptance (issue 18): the deformed wall in the replay differs from the undeformed frame
+    where the capsule presses.  The displacement colour map turns the wall blue where it moved
+    (full blue at 50 um; metrics.json gives the run's largest displacement)."""
+    url = (deformable_replay / "replay.html").resolve().as_uri()
+    paths = ["/drake/illustration/capsule", "/magdrake/tissue"]
+    (p0, p1), xy = screenshot_sequence(url, [(meshcat_at_time(0.0, paths), tmp_path / "undeformed.png"),
+                                             (meshcat_at_time(1e9, paths), tmp_path / "deformed.png")],
+                                       evaluate=_CAPSULE_PX, timeout=600.0)
+    u_max = json.loads((deformable_replay / "metrics.json").read_text())["tissue"]["max_displacement_m"]
+    assert u_max > 5e-5, u_max  # the colour saturates somewhere
+    a, b = _rgb(p0), _rgb(p1)
+    assert a.shape == b.shape == (800, 1280, 3)
+    # how much bluer each pixel became (blue minus red; tissue pink -> blue)
+    blue = (b[..., 2] - b[..., 0]) - (a[..., 2] - a[..., 0])
+    x, y = float(xy[0]), float(xy[1])
+    assert 0 <= x < 1280 and 0 <= y < 800, xy
+    yy, xx = np.mgrid[0:800, 0:1280]
+    r = np.hypot(xx - x, yy - y)
+    near, far = r < 120, r > 360
+    changed = blue > 0.2
+    print(f"capsule at ({x:.0f}, {y:.0f}) px; bluer pixels: {changed[near].mean():.3f} within 120 px, "
+          f"{changed[far].mean():.4f} beyond 360 px")
+    assert changed[near].mean() > 0.3
+    assert changed[far].mean() < 0.1 * changed[near].mean()

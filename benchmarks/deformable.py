@@ -1,13 +1,16 @@
 """FEM tissue (issue 18): validation sequences and speed, printed side by side in one run.
 
-    python benchmarks/deformable.py [--quick] [--part hertz|beam|speed|all]
+    python benchmarks/deformable.py [--quick] [--part hertz|beam|speed|compare|all]
 
 * hertz: rigid sphere (R 10 mm, 1 N) on an E = 0.1 MPa block (60 x 60 x 30 mm, graded cells),
   depth / Hertz depth against the element count; nu 0.45 and 0.3 and the material models.
 * beam: tip sag of a clamped 100 x 10 x 10 mm beam under gravity / Euler-Bernoulli, with the
   observed order and the Richardson-extrapolated limit.
 * speed: RTFcpu (simulated time / process CPU time inside Simulator.AdvanceTo) of the deformable
-  scenarios at two element counts and of their hydroelastic / rigid versions, same run.
+  scenarios at three element counts and of their hydroelastic / point-contact versions, same run.
+* compare: each deformable scenario and the hydroelastic (case III) / point-contact (floor) run of
+  the same case over the scenario's duration: tracking error, contact force, wall penetration
+  (the FEM wall's indentation), tissue displacement and strain.
 Figures are recorded in docs/deformable.md and docs/benchmarks.md.
 """
 from __future__ import annotations
@@ -66,35 +69,67 @@ def beam(quick: bool):
     print(f"  observed order p = {p:.2f}; Richardson limit sag/EB = {winf / ref:.4f}")
 
 
-def speed(quick: bool):
+def _row(label, variant, m, cpu, dur, dt, out, scenario):
+    r = m["robots"]["capsule"]
+    t = m.get("tissue", {})
+    rms = r.get("position_rms_m")
+    fem = bool(t)
+    # wall penetration: hydroelastic / point contact: how deep the capsule sinks into the static wall;
+    # FEM: the wall gives way instead, its indentation (largest vertex displacement along the wall normal)
+    pen = t.get("max_indentation_m", 0.0) if fem else r.get("max_penetration_m", float("nan"))
+    f_mean, f_max = r.get("mean_contact_force_N", float("nan")), r.get("max_contact_force_N", float("nan"))
+    if scenario.environment.anatomy == "floor" and not fem:
+        # the point-contact floor is not watched by the contact monitor: the capsule's depth below the
+        # floor's top face (z = 0) from its logged centre height, over the last half of the run
+        import pandas as pd
+
+        df = pd.read_csv(Path(out) / "timeseries.csv")
+        late = df["time_s"] > 0.5 * dur
+        pen = 0.5 * scenario.robots[0].diameter - float(df.loc[late, "capsule.z_m"].min())
+    print(f"{label:>26} {variant:>30} {t.get('elements', 0):5d} {dur / cpu:7.3f} {1e3 * cpu * dt / dur:7.2f} "
+          f"{(rms * 1e3 if rms is not None else float('nan')):8.3f} {1e3 * f_mean:7.1f} "
+          f"{1e3 * f_max:7.1f} {pen * 1e6:8.1f}{'*' if fem else ' '} "
+          f"{t.get('max_displacement_m', 0) * 1e6:8.1f} {t.get('max_strain', 0):8.4f}", flush=True)
+
+
+def _header():
+    print(f"{'scenario':>26} {'variant':>30} {'tets':>5} {'RTFcpu':>7} {'ms/step':>7} {'RMS mm':>8} {'mean mN':>7} "
+          f"{'max mN':>7} {'pen. um':>9} {'max u um':>8} {'strain':>8}")
+    print("  (pen. um: the capsule's depth into the static wall; * FEM: the wall's indentation, it gives way)")
+
+
+def _run_cases(cases, tmp):
     from magdrake.runner import run_scenario
     from magdrake.scenario_io import load_scenario
 
+    for k, (name, sets, dur) in enumerate(cases):
+        s = load_scenario(name, list(sets) + [f"simulation.duration={dur}"])
+        out = Path(tmp) / f"{k}_{name}"
+        with CpuClock() as clock:
+            m = run_scenario(s, out)
+        variant = " ".join(x.split(".")[-1] for x in sets) or ("FEM, as bundled" if "deformable" in name
+                                                                else "hydroelastic")
+        variant = "point-contact floor" if variant == "model=rigid" else variant
+        _row(name, variant, m, clock.cpu, dur, s.plant_config.time_step, out, s)
+
+
+def speed(quick: bool):
     dur = 0.5 if quick else 2.0
     print(f"== Speed: RTFcpu = simulated time / CPU time in AdvanceTo, {dur} s simulated each ==")
     cases = [
-        ("capsule_rest_deformable", ["environment.deformable.target_elements=300"]),
-        ("capsule_rest_deformable", ["environment.deformable.target_elements=1200"]),
-        ("capsule_rest_deformable", ["environment.model=rigid"]),              # today's floor (point contact)
-        ("case3_dual_arm_deformable", ["environment.deformable.target_elements=300"]),
-        ("case3_dual_arm_deformable", ["environment.deformable.target_elements=1200"]),
-        ("case3_dual_arm_deformable", ["environment.deformable.hold=outer_surface"]),
-        ("case3_dual_arm", []),                                                # hydroelastic (soft) stomach
+        ("capsule_rest_deformable", ["environment.deformable.target_elements=300"], dur),
+        ("capsule_rest_deformable", [], dur),                                            # 600: the scenario's
+        ("capsule_rest_deformable", ["environment.deformable.target_elements=1200"], dur),
+        ("capsule_rest_deformable", ["environment.model=rigid"], dur),   # today's floor (point contact)
+        ("case3_dual_arm_deformable", ["environment.deformable.target_elements=300"], dur),
+        ("case3_dual_arm_deformable", [], dur),
+        ("case3_dual_arm_deformable", ["environment.deformable.target_elements=1200"], dur),
+        ("case3_dual_arm_deformable", ["environment.deformable.hold=outer_surface"], dur),
+        ("case3_dual_arm", [], dur),                                     # hydroelastic (soft) stomach
     ]
-    print(f"{'scenario':>26} {'variant':>44} {'tets':>5} {'RTFcpu':>7} {'pos RMS mm':>10} {'max F N':>8} "
-          f"{'max u um':>8} {'max strain':>10}")
+    _header()
     with tempfile.TemporaryDirectory() as tmp:
-        for k, (name, sets) in enumerate(cases):
-            s = load_scenario(name, list(sets) + [f"simulation.duration={dur}"])
-            with CpuClock() as clock:
-                m = run_scenario(s, Path(tmp) / f"{k}_{name}")
-            r = m["robots"]["capsule"]
-            t = m.get("tissue", {})
-            rms = r.get("position_rms_m")
-            print(f"{name:>26} {' '.join(x.split('.')[-1] for x in sets) or 'hydroelastic / rigid':>44} "
-                  f"{t.get('elements', 0):5d} {dur / clock.cpu:7.3f} "
-                  f"{(rms * 1e3 if rms is not None else float('nan')):10.3f} {r.get('max_contact_force_N', 0):8.4f} "
-                  f"{t.get('max_displacement_m', 0) * 1e6:8.1f} {t.get('max_strain', 0):10.4f}", flush=True)
+        _run_cases(cases, tmp)
     print("== FEM alone: capsule resting on a slab (60 x 40 x 6 mm), per-step cost ==")
     for cells in [(6, 4, 2), (12, 8, 2), (18, 12, 3)] + ([] if quick else [(24, 16, 4)]):
         m = capsule_on_wall(cells, duration=0.2)
@@ -102,16 +137,33 @@ def speed(quick: bool):
               f"force / (m g - B) = {m.value / (0.0086 * 9.81 - 0.0148):.4f}", flush=True)
 
 
+def compare(quick: bool):
+    """Each deformable scenario against the hydroelastic (case III) / point-contact (floor) run of
+    the same case, over the scenario's whole duration (case III: the full square)."""
+    from magdrake.scenario_io import load_scenario
+
+    d3 = 4.0 if quick else load_scenario("case3_dual_arm_deformable").simulation.duration
+    d0 = load_scenario("capsule_rest_deformable").simulation.duration
+    print(f"== FEM against the static wall, same case: capsule at rest {d0} s, case III {d3} s ==")
+    _header()
+    cases = [("capsule_rest_deformable", [], d0), ("capsule_rest_deformable", ["environment.model=rigid"], d0),
+             ("case3_dual_arm_deformable", [], d3), ("case3_dual_arm", [], d3)]
+    with tempfile.TemporaryDirectory() as tmp:
+        _run_cases(cases, tmp)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--part", default="all", choices=["hertz", "beam", "speed", "all"])
+    ap.add_argument("--part", default="all", choices=["hertz", "beam", "speed", "compare", "all"])
     a = ap.parse_args(argv)
     import platform
 
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+    model = next((ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")),
+                 platform.processor() or platform.machine()) if os.path.exists("/proc/cpuinfo") else platform.machine()
+    print(f"machine: {model}, {os.cpu_count()} cores, "
           f"load {os.getloadavg()[0]:.1f}; {time.strftime('%Y-%m-%d %H:%M')}")
-    for part, fn in (("hertz", hertz), ("beam", beam), ("speed", speed)):
+    for part, fn in (("hertz", hertz), ("beam", beam), ("speed", speed), ("compare", compare)):
         if a.part in (part, "all"):
             fn(a.quick)
     return 0

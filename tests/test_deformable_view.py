@@ -99,3 +99,22 @@ def test_replay_shows_the_wall_deformed_where_the_capsule_presses(deformable_rep
           f"{changed[far].mean():.4f} beyond 360 px")
     assert changed[near].mean() > 0.3
     assert changed[far].mean() < 0.1 * changed[near].mean()
+
+
+def test_report_gets_the_tissue_displacement_plot(deformable_replay):
+    """The run's report has the tissue figure, drawn from the tissue monitor's logged columns
+    (the plotted curves are the CSV's, in um)."""
+    import pandas as pd
+
+    from magdrake.analysis.plots import plot_tissue
+
+    assert (deformable_replay / "plots" / "tissue.png").is_file()
+    assert "FEM tissue (environment.model: deformable)" in (deformable_replay / "report.html").read_text()
+    df = pd.read_csv(deformable_replay / "timeseries.csv")
+    fig = plot_tissue(deformable_replay)
+    ax_u, ax_e = fig.axes[:2]
+    assert "um" in ax_u.get_ylabel() or "µm" in ax_u.get_ylabel(), ax_u.get_ylabel()
+    assert np.allclose(ax_u.lines[0].get_ydata(), 1e6 * df["tissue.max_displacement_m"])
+    assert np.allclose(ax_u.lines[1].get_ydata(), 1e6 * df["tissue.indentation_m"])
+    assert np.allclose(ax_e.lines[0].get_ydata(), df["tissue.max_strain"])
+    assert df["tissue.max_displacement_m"].max() > 0

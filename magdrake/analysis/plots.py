@@ -271,8 +271,41 @@ def plot_contact(run) -> Figure | None:
     return fig
 
 
+TISSUE_COLUMNS = {"tissue.max_displacement_m": "largest displacement |u|",
+                  "tissue.indentation_m": "indentation (along the wall normal)",
+                  "tissue.max_strain": "largest principal strain", "tissue.elements": "elements"}
+
+
+def plot_tissue(run) -> Figure | None:
+    """The FEM tissue's displacement and strain over time (``environment.model: deformable``: the
+    tissue monitor's ``tissue.*`` columns): the largest vertex displacement and the indentation
+    along the wall normal, and the largest principal strain; the element count in the title."""
+    run = as_run(run)
+    cols = ("tissue.max_displacement_m", "tissue.indentation_m", "tissue.max_strain")
+    if not run.has(*cols):
+        return None
+    fig = new_figure(11, 5.4)
+    ax_u, ax_e = fig.subplots(2, 1, sharex=True)
+    u = run.timeseries[list(cols[:2])].to_numpy(float)
+    f, unit = si_prefix(u, "m")
+    for k, c in enumerate(cols[:2]):
+        ax_u.plot(run.time, u[:, k] * f, lw=1.3, ls="-" if k == 0 else "--", label=TISSUE_COLUMNS[c])
+    ax_u.set_ylabel(f"displacement ({unit})")
+    ax_u.set_title("tissue displacement from the reference mesh", fontsize=10)
+    legend(ax_u)
+    time_axis(ax_u, xlabel=False)
+    ax_e.plot(run.time, run.timeseries[cols[2]].to_numpy(float), lw=1.3, color="C2", label=TISSUE_COLUMNS[cols[2]])
+    ax_e.set_ylabel("strain (-)")
+    legend(ax_e)
+    time_axis(ax_e, xlabel=False)
+    ax_e.set_xlabel("time (s)")
+    n = int(run.timeseries["tissue.elements"].iloc[-1]) if run.has("tissue.elements") else None
+    fig.suptitle(f"{run.name}: FEM tissue" + (f" ({n} tets)" if n else ""), fontsize=12)
+    return fig
+
+
 def _used_columns(run: RunData) -> set[str]:
-    used = {TIME}
+    used = {TIME} | set(TISSUE_COLUMNS)
     for r in run.robots():
         for kind in ("true", "desired", "estimated"):
             used.update(run.position_columns(r, kind) or [])
@@ -327,7 +360,8 @@ def plot_other_signals(run, max_panels: int = 8) -> Figure | None:
 
 #: figure name -> function, in report order
 FIGURES = {"trajectory": plot_trajectory, "errors": plot_errors, "actuators": plot_actuators,
-           "field_force": plot_field_force, "contact": plot_contact, "other_signals": plot_other_signals}
+           "field_force": plot_field_force, "contact": plot_contact, "tissue": plot_tissue,
+           "other_signals": plot_other_signals}
 
 
 def make_figures(run, names: Sequence[str] | None = None) -> dict[str, Figure]:
@@ -368,6 +402,6 @@ from .compare_plots import (COMPARISON_FIGURES, compare_errors, compare_field_fo
                             compare_trajectory, make_comparison_figures)
 
 __all__ = ["plot_trajectory", "plot_errors", "plot_actuators", "plot_field_force", "plot_contact",
-           "plot_other_signals", "make_figures", "save_figures", "save_plots", "FIGURES",
+           "plot_tissue", "plot_other_signals", "make_figures", "save_figures", "save_plots", "FIGURES",
            "compare_trajectory", "compare_errors", "compare_metrics", "compare_field_force",
            "make_comparison_figures", "COMPARISON_FIGURES", "contact_columns"]

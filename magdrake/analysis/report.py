@@ -69,6 +69,8 @@ _CAPTIONS = {
     "actuators": "Actuator commands: coil currents, arm joint angles, actuating-magnet position.",
     "field_force": "Magnetic field, force and torque at the robot magnet.",
     "contact": "Contact force on the robot.",
+    "tissue": "FEM tissue (environment.model: deformable): largest displacement, indentation along the wall "
+              "normal and largest principal strain.",
     "other_signals": "Logged signals not shown in the other figures.",
     "compare_metrics": "RMS and max errors (eq. 3) per run.",
     "compare_trajectory": "True paths of the runs overlaid on the desired path(s).",

@@ -133,8 +133,8 @@ def speed(quick: bool):
     print("== FEM alone: capsule resting on a slab (60 x 40 x 6 mm), per-step cost ==")
     for cells in [(6, 4, 2), (12, 8, 2), (18, 12, 3)] + ([] if quick else [(24, 16, 4)]):
         m = capsule_on_wall(cells, duration=0.2)
-        print(f"  tets {m.num_elements:6d}: {m.cpu_s / 100 * 1e3:6.2f} ms per 2 ms step, RTFcpu {m.extra['rtf_cpu']:.3f}, "
-              f"force / (m g - B) = {m.value / (0.0086 * 9.81 - 0.0148):.4f}", flush=True)
+        print(f"  tets {m.num_elements:6d}: {m.cpu_s / 100 * 1e3:6.2f} ms per 2 ms step, RTFcpu {m.extra['rtf_cpu']:.3f} "
+              f"(0.2 s from the drop: a cost, not yet at rest)", flush=True)
 
 
 def compare(quick: bool):

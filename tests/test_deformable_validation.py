@@ -2,7 +2,7 @@
 
 * Hertz: a rigid sphere (R 10 mm, weight 1 N) on an E = 0.1 MPa block; the depth approaches the
   closed form F = 4/3 E/(1 - nu^2) sqrt(R) d^(3/2) as the graded mesh is refined (three
-  resolutions here, finer ones in benchmarks/deformable_validation.py, figures in docs/deformable.md).
+  resolutions here, finer ones in benchmarks/deformable.py, figures in docs/deformable.md).
 * Euler-Bernoulli: the tip sag of a clamped 100 x 10 x 10 mm beam under its own weight,
   q L^4 / (8 E I), at two resolutions.
 * Mesh tools: volumes, conformity, refinement, patch resampling (Drake-free).

@@ -30,7 +30,8 @@ def deformable_replay(tmp_path_factory):
     from magdrake.cli import main
 
     out = tmp_path_factory.mktemp("fem_replay") / "run"
-    assert main(["run", "case3_dual_arm_deformable", "--duration", "0.6", "--replay", "--quiet",
+    # 0.4 s: the wall takes its load within 0.1 s (the report's tissue figure of a longer run)
+    assert main(["run", "case3_dual_arm_deformable", "--duration", "0.4", "--replay", "--quiet",
                  "--out", str(out)]) == 0
     return out
 
@@ -44,9 +45,9 @@ def test_replay_holds_tissue_snapshots_revealed_in_turn(deformable_replay):
     cmds = _commands(html)
     snaps = sorted({m.group() for c in cmds if b"set_object" in c[:40]
                     for m in re.finditer(rb"/magdrake/tissue/\d{5}", c)})
-    # one snapshot every 0.1 s (VisualizationOptions.tissue_period) from t = 0 to 0.6 s (the one at
-    # 6 x 0.1 = 0.6000000000000001 s may fall past the end)
-    assert len(snaps) in (6, 7), snaps
+    # one snapshot every 0.1 s (VisualizationOptions.tissue_period) from t = 0 to 0.4 s (the one at
+    # 4 x 0.1 = 0.4000000000000001 s may fall past the end)
+    assert len(snaps) in (4, 5), snaps
     anim = [c for c in cmds if b"set_animation" in c[:40]]
     assert len(anim) == 1 and all(s in anim[0] for s in snaps)
     # Drake's own (static in a replay) drawing of the tissue is replaced, not doubled

@@ -119,3 +119,51 @@ def test_report_gets_the_tissue_displacement_plot(deformable_replay):
     assert np.allclose(ax_u.lines[1].get_ydata(), 1e6 * df["tissue.indentation_m"])
     assert np.allclose(ax_e.lines[0].get_ydata(), df["tissue.max_strain"])
     assert df["tissue.max_displacement_m"].max() > 0
+
+
+class _MeshRecorder:
+    """Wraps a Meshcat: records SetTriangleColorMesh calls, forwards everything."""
+
+    def __init__(self, meshcat):
+        self._m, self.meshes = meshcat, {}
+
+    def SetTriangleColorMesh(self, path, V, F, C, *a, **k):
+        self.meshes[path] = (np.array(V), np.array(F), np.array(C))
+        return self._m.SetTriangleColorMesh(path, V, F, C, *a, **k)
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
+
+
+def test_live_view_draws_the_tissue_where_the_plant_has_it(tmp_path):
+    """Live (no recording): one mesh at /magdrake/tissue/live, its vertices the plant's deformable
+    positions (DeformableModel.GetPositions) of the tissue's surface, coloured by displacement;
+    Drake's own drawing of the tissue is not there (its illustration role removed)."""
+    from pydrake.systems.analysis import Simulator
+
+    from magdrake.builders import build_simulation, set_initial_conditions
+    from magdrake.models.fem_mesh import surface_faces
+    from magdrake.plant.deformable_tissue import tissue_positions
+    from magdrake.scenario_io import load_scenario
+    from magdrake.systems.visualization import open_meshcat
+
+    meshcat = open_meshcat()
+    sim = build_simulation(load_scenario("capsule_rest_deformable", ["simulation.duration=0.2"]), tmp_path,
+                           meshcat=meshcat)
+    view = sim.handles["viz"].tissue
+    assert view is not None and not view.recording
+    rec = view._meshcat = _MeshRecorder(meshcat)
+    simulator = Simulator(sim.diagram)
+    set_initial_conditions(sim, simulator.get_mutable_context())
+    simulator.Initialize()
+    simulator.AdvanceTo(0.2)
+    view.ForcedPublish(view.GetMyContextFromRoot(simulator.get_context()))
+    assert list(rec.meshes) == ["/magdrake/tissue/live"] and meshcat.HasPath("/magdrake/tissue/live")
+    tissue = sim.handles["environment"].tissue
+    q = tissue_positions(sim.plant, sim.plant.GetMyContextFromRoot(simulator.get_context()), tissue)
+    used = np.unique(surface_faces(tissue.tets))
+    V, F, C = rec.meshes["/magdrake/tissue/live"]
+    np.testing.assert_allclose(V.T, q[used], atol=1e-12)
+    np.testing.assert_allclose(C.T, displacement_colors(q[used] - tissue.vertices[used], 5e-5), atol=1e-12)
+    assert F.max() == len(used) - 1 and np.abs(q - tissue.vertices).max() > 1e-6   # it has deformed
+    assert not meshcat.HasPath("/drake/illustration/DefaultModelInstance/tissue_fem")

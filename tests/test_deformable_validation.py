@@ -91,3 +91,22 @@ def test_cantilever_sag_converges_towards_euler_bernoulli():
     e0, e1 = 1 - coarse.value / ref, 1 - fine.value / ref
     assert 0 < e1 < 0.5 * e0, (e0, e1)
     assert e1 < 0.2, e1
+
+
+# ----------------------------------------------------------------------------- strain read-out
+def test_principal_strain_closed_form_matches_numpy_and_a_uniform_field():
+    from magdrake.plant.deformable_tissue import max_abs_symmetric_eigenvalue, max_principal_strain
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(500, 3, 3))
+    A = 0.5 * (A + np.transpose(A, (0, 2, 1)))
+    A[0] = 2.0 * np.eye(3)                                # triple eigenvalue (p = 0)
+    A[1] = 0.0
+    A[2] = np.diag([1e-4, 1e-4, -3e-4])                   # double eigenvalue, small strains
+    ref = np.abs(np.linalg.eigvalsh(A)).max(axis=1)       # numpy (LAPACK) as the reference
+    np.testing.assert_allclose(max_abs_symmetric_eigenvalue(A), ref, rtol=1e-9, atol=1e-15)
+    # u = H x, a homogeneous deformation: every tet's strain is sym(H)
+    v, t = box_tet_mesh([0.02, 0.01, 0.005], (3, 2, 2))
+    H = np.array([[1e-3, 4e-4, 0.0], [0.0, -2e-3, 1e-4], [3e-4, 0.0, 5e-4]])
+    e = max_principal_strain(v, t, v @ H.T)
+    np.testing.assert_allclose(e, np.abs(np.linalg.eigvalsh(0.5 * (H + H.T))).max(), rtol=1e-9)

@@ -34,7 +34,8 @@ from ..models.fem_mesh import boundary_vertices, orient_tets, tet_volumes, vtk_t
 
 __all__ = ["MATERIAL_MODELS", "DeformableTissueParams", "DeformableTissue", "deformable_body_config",
            "add_deformable_tissue", "set_rigid_contact_for_deformable", "tissue_positions",
-           "tissue_displacements", "deformable_contact_force", "max_principal_strain", "wall_vertices_of"]
+           "tissue_displacements", "deformable_contact_force", "max_principal_strain", "reference_edge_inverses",
+           "max_abs_symmetric_eigenvalue", "wall_vertices_of"]
 
 MATERIAL_MODELS = {"linear_corotated": "kLinearCorotated", "corotated": "kCorotated",
                    "neo_hookean": "kNeoHookean", "linear": "kLinear"}
@@ -201,15 +202,42 @@ def deformable_contact_force(plant, plant_context, tissue: DeformableTissue | No
     return f
 
 
-def max_principal_strain(vertices: np.ndarray, tets: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Largest absolute principal value of the small strain eps = sym(grad u), per tet."""
+def max_principal_strain(vertices: np.ndarray, tets: np.ndarray, u: np.ndarray, d_inv: np.ndarray | None = None) -> np.ndarray:
+    """Largest absolute principal value of the small strain eps = sym(grad u), per tet.
+
+    ``d_inv``: :func:`reference_edge_inverses` of (vertices, tets), precomputed for repeated calls.
+    The eigenvalues of the symmetric 3 x 3 strains are in closed form (trigonometric solution of
+    the characteristic cubic), vectorised over the tets."""
+    t = np.asarray(tets, np.int64)
+    if d_inv is None:
+        d_inv = reference_edge_inverses(vertices, t)
+    U = np.stack([u[t[:, i]] - u[t[:, 0]] for i in (1, 2, 3)], axis=2)
+    G = U @ d_inv                                                             # grad u
+    return max_abs_symmetric_eigenvalue(0.5 * (G + np.transpose(G, (0, 2, 1))))
+
+
+def reference_edge_inverses(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) inverses of the edge matrices [v1 - v0, v2 - v0, v3 - v0] (columns) of the tets."""
     v = np.asarray(vertices, float)
     t = np.asarray(tets, np.int64)
-    D = np.stack([v[t[:, i]] - v[t[:, 0]] for i in (1, 2, 3)], axis=2)        # (T, 3, 3) columns
-    U = np.stack([u[t[:, i]] - u[t[:, 0]] for i in (1, 2, 3)], axis=2)
-    G = U @ np.linalg.inv(D)                                                  # grad u
-    eps = 0.5 * (G + np.transpose(G, (0, 2, 1)))
-    return np.max(np.abs(np.linalg.eigvalsh(eps)), axis=1)
+    return np.linalg.inv(np.stack([v[t[:, i]] - v[t[:, 0]] for i in (1, 2, 3)], axis=2))
+
+
+def max_abs_symmetric_eigenvalue(A: np.ndarray) -> np.ndarray:
+    """max |lambda| of each symmetric 3 x 3 matrix of ``A`` (..., 3, 3), in closed form."""
+    a00, a11, a22 = A[..., 0, 0], A[..., 1, 1], A[..., 2, 2]
+    a01, a02, a12 = A[..., 0, 1], A[..., 0, 2], A[..., 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+    det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(p > 0, det / (2.0 * p ** 3), 0.0)
+    phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
+    hi = q + 2.0 * p * np.cos(phi)                       # largest eigenvalue
+    lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)   # smallest
+    return np.maximum(np.abs(hi), np.abs(lo))
 
 
 def surface_vertex_indices(tets: np.ndarray) -> np.ndarray:

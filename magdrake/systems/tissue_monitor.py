@@ -14,7 +14,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import GeometryConfigurationVector
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..plant.deformable_tissue import max_principal_strain
+from ..plant.deformable_tissue import max_principal_strain, reference_edge_inverses
 
 __all__ = ["TissueMonitor", "TISSUE_COLUMNS"]
 
@@ -27,6 +27,7 @@ class TissueMonitor(LeafSystem):
         self._gid = tissue.geometry_id
         self._v0 = np.asarray(tissue.vertices, float)
         self._t = np.asarray(tissue.tets, np.int64)
+        self._d_inv = reference_edge_inverses(self._v0, self._t)
         self._n = np.asarray(normal, float) / np.linalg.norm(normal)
         self._ne = float(len(self._t))
         self._cfg = self.DeclareAbstractInputPort("configuration", AbstractValue.Make(GeometryConfigurationVector()))
@@ -42,7 +43,7 @@ class TissueMonitor(LeafSystem):
         q = np.asarray(cfg.value(self._gid)).reshape(-1, 3)
         u = q - self._v0
         um = float(np.sqrt((u * u).sum(axis=1)).max())
-        eps = float(max_principal_strain(self._v0, self._t, u).max())
+        eps = float(max_principal_strain(self._v0, self._t, u, self._d_inv).max())
         ind = float(max(0.0, (u @ self._n).max()))
         x = discrete_state.get_mutable_vector().get_mutable_value()
         x[:] = [um, eps, ind, self._ne, max(x[4], um), max(x[5], eps), max(x[6], ind)]

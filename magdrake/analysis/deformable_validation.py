@@ -129,9 +129,16 @@ def cantilever_sag(cells, *, length=0.1, width=0.01, youngs_modulus=1e7, poisson
 
 def capsule_on_wall(cells=(12, 8, 2), *, patch=(0.06, 0.04, 0.006), mass=0.0086, buoyancy=0.0148, diameter=0.012,
                     length=0.025, youngs_modulus=1e5, poisson_ratio=0.3, friction=0.1, dt=0.002,
-                    duration=0.4, material_model="linear_corotated") -> Measured:
+                    duration=0.4, material_model="linear_corotated", wall: str = "fem",
+                    robot_modulus: float = 1e8) -> Measured:
     """A free capsule (axis along x) resting on an FEM patch whose underside is held; buoyancy as a
-    constant upward force on the capsule.  Returns the total deformable contact force (z, N)."""
+    constant upward force on the capsule.  Returns the total wall contact force (z, N); ``extra``
+    has ``depth``, how far the capsule's lowest point sits below the undeformed top face (m).
+
+    ``wall="hydroelastic"``: the same slab as a static compliant hydroelastic box instead (magdrake's
+    soft-tissue model, docs/environment.md: E_h = E H / h = E / 2 with H the box's half thickness,
+    the capsule rigid hydroelastic), for a like-for-like comparison.  ``robot_modulus``: the
+    capsule's compliant field against the FEM (Pa; the scenarios use 1e7, 1e8 diverges at 4 ms)."""
     from pydrake.geometry import Capsule, ProximityProperties
     from pydrake.math import RigidTransform, RotationMatrix
     from pydrake.multibody.math import SpatialForce
@@ -141,19 +148,36 @@ def capsule_on_wall(cells=(12, 8, 2), *, patch=(0.06, 0.04, 0.006), mass=0.0086,
     from pydrake.systems.primitives import ConstantValueSource
     from pydrake.common.value import AbstractValue
 
+    if wall not in ("fem", "hydroelastic"):
+        raise ValueError(f"wall: expected 'fem' or 'hydroelastic', got {wall!r}")
     b, plant, sg = _plant(dt)
     L, W, H = patch
-    v, t = box_tet_mesh([L, W, H], cells, origin=(-L / 2, -W / 2, -H))
-    p = DeformableTissueParams(youngs_modulus=youngs_modulus, poisson_ratio=poisson_ratio, density=1040.0,
-                               material_model=material_model)
-    tissue = add_deformable_tissue(plant, v, t, p, name="wall", friction=friction,
-                                   walls=[((0.0, 0.0, -H + 1e-3 * H / cells[2]), (0.0, 0.0, 1.0))])
     r = 0.5 * diameter
     body = plant.AddRigidBody("capsule", SpatialInertia(mass, [0, 0, 0], UnitInertia.SolidCapsule(r, length - 2 * r,
                                                                                                   [1, 0, 0])))
     X_BG = RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2))
-    gid = plant.RegisterCollisionGeometry(body, X_BG, Capsule(r, length - 2 * r), "capsule", ProximityProperties())
-    set_rigid_contact_for_deformable(plant, sg, [gid], friction=friction, resolution_hint=0.25 * r)
+    tissue = None
+    if wall == "fem":
+        v, t = box_tet_mesh([L, W, H], cells, origin=(-L / 2, -W / 2, -H))
+        p = DeformableTissueParams(youngs_modulus=youngs_modulus, poisson_ratio=poisson_ratio, density=1040.0,
+                                   material_model=material_model)
+        tissue = add_deformable_tissue(plant, v, t, p, name="wall", friction=friction,
+                                       walls=[((0.0, 0.0, -H + 1e-3 * H / cells[2]), (0.0, 0.0, 1.0))])
+        gid = plant.RegisterCollisionGeometry(body, X_BG, Capsule(r, length - 2 * r), "capsule", ProximityProperties())
+        set_rigid_contact_for_deformable(plant, sg, [gid], friction=friction, resolution_hint=0.25 * r,
+                                         modulus=robot_modulus)
+    else:
+        from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial, AddRigidHydroelasticProperties, Box
+        from pydrake.multibody.plant import CoulombFriction
+
+        cw = ProximityProperties()
+        AddContactMaterial(dissipation=5.0, friction=CoulombFriction(friction, friction), properties=cw)
+        AddCompliantHydroelasticProperties(L / cells[0], 0.5 * youngs_modulus, cw)
+        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([0.0, 0.0, -H / 2]), Box(L, W, H), "wall", cw)
+        cc = ProximityProperties()
+        AddContactMaterial(dissipation=5.0, friction=CoulombFriction(friction, friction), properties=cc)
+        AddRigidHydroelasticProperties(0.25 * r, cc)
+        plant.RegisterCollisionGeometry(body, X_BG, Capsule(r, length - 2 * r), "capsule", cc)
     plant.Finalize()
     f = ExternallyAppliedSpatialForce()
     f.body_index = body.index()
@@ -168,10 +192,21 @@ def capsule_on_wall(cells=(12, 8, 2), *, patch=(0.06, 0.04, 0.006), mass=0.0086,
     c0 = time.process_time()
     sim.AdvanceTo(duration)
     cpu = time.process_time() - c0
-    F = deformable_contact_force(plant, pc, tissue)
-    u = tissue_displacements(plant, pc, tissue)
+    if tissue is not None:
+        F = deformable_contact_force(plant, pc, tissue)
+        u_max = float(np.linalg.norm(tissue_displacements(plant, pc, tissue), axis=1).max())
+    else:
+        cr = plant.get_contact_results_output_port().Eval(pc)
+        F = np.zeros(3)
+        for i in range(cr.num_hydroelastic_contacts()):
+            info = cr.hydroelastic_contact_info(i)
+            sign = 1.0 if plant.GetBodyFromFrameId(sg.model_inspector().GetFrameId(
+                info.contact_surface().id_M())).index() == body.index() else -1.0
+            F += sign * np.asarray(info.F_Ac_W().translational())   # on the capsule
+        u_max = 0.0
     vel = plant.EvalBodySpatialVelocityInWorld(pc, body).translational()
-    return Measured(value=float(F[2]), num_elements=tissue.num_elements, cpu_s=cpu, sim_time_s=duration,
-                    extra={"force": F.tolist(), "speed": float(np.linalg.norm(vel)),
-                           "max_displacement": float(np.linalg.norm(u, axis=1).max()),
-                           "rtf_cpu": duration / cpu if cpu > 0 else float("inf")})
+    depth = r - float(plant.EvalBodyPoseInWorld(pc, body).translation()[2])
+    return Measured(value=float(F[2]), num_elements=tissue.num_elements if tissue is not None else 0, cpu_s=cpu,
+                    sim_time_s=duration, extra={"force": F.tolist(), "speed": float(np.linalg.norm(vel)),
+                                                "max_displacement": u_max, "depth": depth,
+                                                "rtf_cpu": duration / cpu if cpu > 0 else float("inf")})

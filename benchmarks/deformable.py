@@ -150,12 +150,13 @@ def compare(quick: bool):
              ("case3_dual_arm_deformable", [], d3), ("case3_dual_arm", [], d3)]
     with tempfile.TemporaryDirectory() as tmp:
         _run_cases(cases, tmp)
-    print(f"== The same slab as FEM and as compliant hydroelastic (E_h = E / 2), capsule at rest, {d0} s, 4 ms step ==")
+    print(f"== The same slab as FEM and as compliant hydroelastic (E_h = E / 2), capsule at rest, {d0} s, "
+          f"5 ms step as the scenario ==")
     print("   (deformable_validation.capsule_on_wall, 60 x 40 x 6 mm, 9 x 6 x 2 cells as the scenario; depth: the "
           "capsule's lowest point below the undeformed top face)")
     ref = 0.0086 * 9.81 - 0.0148
     for wall in ("fem", "hydroelastic"):
-        m = capsule_on_wall((9, 6, 2), dt=0.004, duration=d0, wall=wall, robot_modulus=1e7)
+        m = capsule_on_wall((9, 6, 2), dt=0.005, duration=d0, wall=wall, robot_modulus=1e7)
         print(f"  {wall:>12}: tets {m.num_elements:4d}  force / (m g - B) {m.value / ref:.4f}  depth "
               f"{m.extra['depth'] * 1e6:7.1f} um  wall max displacement {m.extra['max_displacement'] * 1e6:6.1f} um  "
               f"speed {m.extra['speed'] * 1e3:.2f} mm/s  RTFcpu {m.extra['rtf_cpu']:.3f}", flush=True)

@@ -114,7 +114,7 @@ def test_principal_strain_closed_form_matches_numpy_and_a_uniform_field():
 
 # ----------------------------------------------------------------------------- FEM against hydroelastic
 def test_capsule_on_the_same_slab_fem_and_hydroelastic_carry_its_weight():
-    """The scenario's slab (60 x 40 x 6 mm, 648 tets, 4 ms step) as FEM and as magdrake's static
+    """The scenario's slab (60 x 40 x 6 mm, 648 tets, 5 ms step) as FEM and as magdrake's static
     compliant hydroelastic wall: both carry m g - B at the end (the static wall within 1 %; the FEM
     one within 2 %, the bound of every logged step in the scenario test: the capsule rocks on the
     faceted surface); the FEM wall moves, the static one does not, and the capsule rests on both
@@ -122,8 +122,8 @@ def test_capsule_on_the_same_slab_fem_and_hydroelastic_carry_its_weight():
     from magdrake.analysis.deformable_validation import capsule_on_wall
 
     ref = 0.0086 * 9.81 - 0.0148
-    fem = capsule_on_wall((9, 6, 2), dt=0.004, duration=0.6, robot_modulus=1e7)
-    hyd = capsule_on_wall((9, 6, 2), dt=0.004, duration=0.6, wall="hydroelastic")
+    fem = capsule_on_wall((9, 6, 2), dt=0.005, duration=0.6, robot_modulus=1e7)
+    hyd = capsule_on_wall((9, 6, 2), dt=0.005, duration=0.6, wall="hydroelastic")
     assert fem.value == pytest.approx(ref, rel=0.02) and hyd.value == pytest.approx(ref, rel=0.01)
     assert fem.extra["speed"] < 2e-3 and hyd.extra["speed"] < 2e-3
     assert fem.num_elements == 648 and fem.extra["max_displacement"] > 1e-6 and hyd.extra["max_displacement"] == 0

@@ -11,10 +11,10 @@ simulation:
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.5
-# A 4 ms step (2 ms in the other scenarios): Drake's FEM costs ~6 ms of CPU per step at 600 tets, so 2 ms
-# steps run at 0.32x real time, 4 ms at 0.57x (benchmarks/deformable.py); the implicit FEM and the
+# A 5 ms step (2 ms in the other scenarios): Drake's FEM costs ~6-8 ms of CPU per step at 600 tets, so 2 ms
+# steps run at 0.32x real time, 4 ms at 0.50-0.63x, 5 ms at ~0.7x (benchmarks/deformable.py); the implicit FEM and the
 # stiff capsule contact stay stable and the weight balance within 0.1 % (tests/test_deformable_scenarios.py).
-plant_config: {time_step: 0.004, discrete_contact_approximation: sap}
+plant_config: {time_step: 0.005, discrete_contact_approximation: sap}
 environment:
   anatomy: floor
   model: deformable

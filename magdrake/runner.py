@@ -358,6 +358,8 @@ def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path, state: dic
     viz = sim.handles.get("viz")
     if viz is not None and viz.recording:  # outputs.replay: the Meshcat recording as replay.html
         try:
+            if viz.tissue is not None and sim_context is not None:  # the FEM tissue at the end of the run
+                viz.tissue.ForcedPublish(viz.tissue.GetMyContextFromRoot(sim_context))
             viz.save_replay(out_dir / "replay.html")
         except Exception as exc:  # never lose the run over the replay
             metrics["events"].append({"time": metrics["sim_time_s"], "kind": "replay",

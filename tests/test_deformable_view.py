@@ -45,9 +45,9 @@ def test_replay_holds_tissue_snapshots_revealed_in_turn(deformable_replay):
     cmds = _commands(html)
     snaps = sorted({m.group() for c in cmds if b"set_object" in c[:40]
                     for m in re.finditer(rb"/magdrake/tissue/\d{5}", c)})
-    # one snapshot every 0.1 s (VisualizationOptions.tissue_period) from t = 0 to 0.4 s (the one at
-    # 4 x 0.1 = 0.4000000000000001 s may fall past the end)
-    assert len(snaps) in (4, 5), snaps
+    # one snapshot every 0.1 s (VisualizationOptions.tissue_period) from t = 0, and the last state at
+    # the end of the run (0.4 s: the runner's forced publish, or the periodic one at that time)
+    assert len(snaps) == 5, snaps
     anim = [c for c in cmds if b"set_animation" in c[:40]]
     assert len(anim) == 1 and all(s in anim[0] for s in snaps)
     # Drake's own (static in a replay) drawing of the tissue is replaced, not doubled

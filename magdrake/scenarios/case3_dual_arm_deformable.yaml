@@ -3,7 +3,7 @@
 # E = 0.1 MPa, nu = 0.3, 1040 kg/m^3, linear corotated tets): 70 mm x 52 mm around the start,
 # resampled from the stomach's inner wall onto ~600 tets through the 4 mm wall, held on its four
 # sides (hold: rim, wall boundary conditions; hold: outer_surface also fixes the outer face, with
-# fixed constraints, ~3.7x slower: docs/deformable.md). The capsule, pulled up by the arm magnets,
+# fixed constraints, 3-4.5x slower: docs/deformable.md). The capsule, pulled up by the arm magnets,
 # indents the wall; metrics.json reports the tissue's displacement and strain next to the contact
 # metrics. Only the patch is touched (the rest of the stomach is drawn): the square stays on it.
 name: case3_dual_arm_deformable

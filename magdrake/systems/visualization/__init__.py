@@ -25,7 +25,7 @@ Everything animated goes through ``SetTransform``/``SetProperty`` with ``time_in
 the arrows, markers and the trail (line chunks revealed at the time they were completed) replay.
 
 Paths in the Meshcat tree: ``/drake/illustration`` (plant), ``/drake/contact_forces``,
-``/magdrake/{coils,magnets,sensors,path,desired,trail,force,torque,field}``.
+``/magdrake/{coils,magnets,sensors,path,desired,trail,force,torque,field,tissue}``.
 
 :func:`open_meshcat` starts the Meshcat server on loopback (Drake's default is every interface).
 :func:`screenshot_html` renders a page (a replay) in headless Chromium driven by Playwright and
@@ -33,10 +33,12 @@ captures it once a JavaScript condition holds (:func:`meshcat_drawn`: the scene 
 
 Modules: :mod:`.options` (what is drawn), :mod:`.shapes` (geometry, arrows), :mod:`.overlay`
 (the animated LeafSystems), :mod:`.scene` (:func:`add_visualization`, the camera, the replay),
-:mod:`.live_feed` (rows for the live plot page), :mod:`.server` (Meshcat on loopback) and
-:mod:`.browser` (headless Chromium).
+:mod:`.live_feed` (rows for the live plot page), :mod:`.tissue_view` (a FEM tissue with its
+displacement colour map, snapshots in the replay), :mod:`.server` (Meshcat on loopback) and
+:mod:`.browser` (headless Chromium; :func:`screenshot_sequence` for several states of one page).
 """
-from .browser import CHROMIUM_ARGS, find_chromium, meshcat_at_time, meshcat_drawn, screenshot_html, screenshot_sequence
+from .browser import (CHROMIUM_ARGS, find_chromium, meshcat_at_time, meshcat_drawn, screenshot_html,
+                      screenshot_sequence)
 from .live_feed import LivePlotFeed, add_live_feed, live_plot_charts
 from .options import ROOT, FieldGrid, VisualizationOptions
 from .overlay import FieldGridArrows, MagdrakeOverlay, TrackedPoint

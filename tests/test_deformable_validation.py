@@ -2,7 +2,7 @@
 
 * Hertz: a rigid sphere (R 10 mm, weight 1 N) on an E = 0.1 MPa block; the depth approaches the
   closed form F = 4/3 E/(1 - nu^2) sqrt(R) d^(3/2) as the graded mesh is refined (three
-  resolutions here, finer ones in benchmarks/deformable_validation.py, figures in docs/deformable.md).
+  resolutions here, finer ones in benchmarks/deformable.py, figures in docs/deformable.md).
 * Euler-Bernoulli: the tip sag of a clamped 100 x 10 x 10 mm beam under its own weight,
   q L^4 / (8 E I), at two resolutions.
 * Mesh tools: volumes, conformity, refinement, patch resampling (Drake-free).
@@ -91,3 +91,40 @@ def test_cantilever_sag_converges_towards_euler_bernoulli():
     e0, e1 = 1 - coarse.value / ref, 1 - fine.value / ref
     assert 0 < e1 < 0.5 * e0, (e0, e1)
     assert e1 < 0.2, e1
+
+
+# ----------------------------------------------------------------------------- strain read-out
+def test_principal_strain_closed_form_matches_numpy_and_a_uniform_field():
+    from magdrake.plant.deformable_tissue import max_abs_symmetric_eigenvalue, max_principal_strain
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(500, 3, 3))
+    A = 0.5 * (A + np.transpose(A, (0, 2, 1)))
+    A[0] = 2.0 * np.eye(3)                                # triple eigenvalue (p = 0)
+    A[1] = 0.0
+    A[2] = np.diag([1e-4, 1e-4, -3e-4])                   # double eigenvalue, small strains
+    ref = np.abs(np.linalg.eigvalsh(A)).max(axis=1)       # numpy (LAPACK) as the reference
+    np.testing.assert_allclose(max_abs_symmetric_eigenvalue(A), ref, rtol=1e-9, atol=1e-15)
+    # u = H x, a homogeneous deformation: every tet's strain is sym(H)
+    v, t = box_tet_mesh([0.02, 0.01, 0.005], (3, 2, 2))
+    H = np.array([[1e-3, 4e-4, 0.0], [0.0, -2e-3, 1e-4], [3e-4, 0.0, 5e-4]])
+    e = max_principal_strain(v, t, v @ H.T)
+    np.testing.assert_allclose(e, np.abs(np.linalg.eigvalsh(0.5 * (H + H.T))).max(), rtol=1e-9)
+
+
+# ----------------------------------------------------------------------------- FEM against hydroelastic
+def test_capsule_on_the_same_slab_fem_and_hydroelastic_carry_its_weight():
+    """The scenario's slab (60 x 40 x 6 mm, 648 tets, 5 ms step) as FEM and as magdrake's static
+    compliant hydroelastic wall: both carry m g - B at the end (the static wall within 1 %; the FEM
+    one within 2 %, the bound of every logged step in the scenario test: the capsule rocks on the
+    faceted surface); the FEM wall moves, the static one does not, and the capsule rests on both
+    (figures: benchmarks/deformable.py --part compare)."""
+    from magdrake.analysis.deformable_validation import capsule_on_wall
+
+    ref = 0.0086 * 9.81 - 0.0148
+    fem = capsule_on_wall((9, 6, 2), dt=0.005, duration=0.6, robot_modulus=1e7)
+    hyd = capsule_on_wall((9, 6, 2), dt=0.005, duration=0.6, wall="hydroelastic")
+    assert fem.value == pytest.approx(ref, rel=0.02) and hyd.value == pytest.approx(ref, rel=0.01)
+    assert fem.extra["speed"] < 2e-3 and hyd.extra["speed"] < 2e-3
+    assert fem.num_elements == 648 and fem.extra["max_displacement"] > 1e-6 and hyd.extra["max_displacement"] == 0
+    assert 0 < fem.extra["depth"] < 1e-3 and 0 < hyd.extra["depth"] < 1e-3

@@ -169,9 +169,10 @@ class RodControlConfig:
                                max=1e4, why="within the duration range")
 
     # Navigator (input 'navigator': plans on the centerline graph, retries; models/navigation.py);
-    # it also uses operator_retract_speed, operator_home_insertion, operator_target_timeout (per try)
+    # it also uses operator_retract_speed, operator_home_insertion, operator_target_timeout (a try
+    # without progress along the plan for this long fails)
     # and operator_dwell.
-    navigator_max_tries: int = _f(3, "", "navigator's tries per target (each after a retraction behind the carina)",
+    navigator_max_tries: int = _f(4, "", "navigator's tries per target (each after a retraction behind the carina)",
                                   min=1, max=20, why="a bounded number of retries")
     navigator_stall_length: float = _f(0.01, "m", "navigator: insertion over which the tip must progress along the "
                                        "plan by a quarter of it, else it has stalled", gt=0.0, min=1e-4, max=1.0,

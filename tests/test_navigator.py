@@ -18,6 +18,7 @@ from magdrake.models.navigation import (
     DEFAULT_STRATEGIES,
     LumenBranch,
     Navigator,
+    Strategy,
     plan_to_target,
 )
 
@@ -45,7 +46,8 @@ class FakeTip:
     heading turns towards the field direction at <= ``omega`` rad/s within ``bend_max_deg`` of
     the entry axis (the bending bound)."""
 
-    def __init__(self, branches, omega=3.0, bend_max_deg=90.0, stuck=False, tilt_deg=0.0):
+    def __init__(self, branches, omega=3.0, bend_max_deg=90.0, stuck=False, tilt_deg=0.0, apex_lean_deg=None):
+        self.apex_lean = None if apex_lean_deg is None else math.sin(math.radians(apex_lean_deg))
         self.br = {b.id: b for b in branches}
         self.b, self.arc = 0, 0.005
         a = math.radians(tilt_deg)
@@ -96,6 +98,12 @@ class FakeTip:
             if self.h @ self._tan(best) < math.cos(math.radians(40)):
                 self.arc = self._len(0)  # stuck on the carina
                 return
+            if self.apex_lean is not None:  # jams on the apex unless it leans to the child's far side
+                tc, ts = self._tan(best), np.mean([self._tan(k) for k in kids if k != best], axis=0)
+                away = -(ts - (ts @ tc) * tc)
+                if self.h @ (away / np.linalg.norm(away)) < self.apex_lean:
+                    self.arc = self._len(0)
+                    return
             self.arc -= self._len(0)
             self.b = best
         self.arc = min(self.arc, self._len(self.b))
@@ -202,6 +210,63 @@ def test_a_wrong_branch_is_detected_and_the_retry_takes_the_right_one():
     r = nav.report(mem)[0]
     assert r["failures"] and r["failures"][0][0] == "wrong branch"
     assert r["reached"] and 2 <= r["tries"] <= 3
+
+
+def test_carina_far_side_is_across_the_child_away_from_its_sibling():
+    br = y_anatomy()
+    plan = plan_to_target(br, *TARGET_R)
+    away = np.asarray(plan.carina_away[0])
+    # closed form for the symmetric 45 deg Y: right child (s, 0, -c), sibling (-s, 0, -c) -> (s, 0, c)
+    assert away == pytest.approx([math.sin(math.radians(45)), 0.0, math.cos(math.radians(45))], abs=1e-9)
+    trunk_only = plan_to_target(br, "mid", [0, 0, -0.02], 0)
+    assert trunk_only.carinas == () and trunk_only.carina_away == ()
+    # a child without a sibling: no side to keep away from
+    lone = [br[0], br[1]]
+    assert np.allclose(plan_to_target(lone, *TARGET_R).carina_away[0], 0.0)
+
+
+def test_a_tip_jammed_on_the_apex_backs_off_and_the_far_side_try_passes():
+    br = y_anatomy()
+    assert DEFAULT_STRATEGIES[-1].carina_bias > 0 and all(s.carina_bias == 0 for s in DEFAULT_STRATEGIES[:-1])
+    strategies = (Strategy("follow"), Strategy("slow", speed_factor=0.5),
+                  Strategy("far_side", speed_factor=0.5, early_steer=6.0, carina_bias=0.5))
+    nav = make_nav(br, [TARGET_R], strategies=strategies, max_tries=3)
+    tip = FakeTip(br, omega=1.0, apex_lean_deg=4.0)  # passes only leaning >= 4 deg to the far side
+    mem, t, qs = nav.initial_memory(), 0.0, []
+    while t < 120.0 and mem["phase"] != "done":
+        v, d = nav.step(mem, t, tip.p, tip.h, tip.q, b_tip=nav.field_magnitude * tip.h)
+        tip.advance(v, d, 0.01)
+        qs.append((tip.b, tip.arc, mem["phase"]))
+        t += 0.01
+    r = nav.report(mem)[0]
+    assert r["reached"] and r["tries"] == 3
+    assert [f[0] for f in r["failures"]] == ["stall", "stall"]
+    assert [f[2] for f in r["failures"]] == ["follow", "slow"]
+    # each retraction stops the tip about 3 radii up the trunk from the jammed carina (at 40 mm),
+    # not back at home
+    retracted = [arc for b, arc, ph in qs if ph == "retract_retry" and b == 0]
+    assert min(retracted) == pytest.approx(0.04 - 3 * R_TRUNK, abs=1.5e-3)
+    # without the far-side try, the navigator gives up and names the wall
+    nav2 = make_nav(br, [TARGET_R], strategies=strategies[:2], max_tries=2)
+    mem2, _ = run(nav2, FakeTip(br, omega=1.0, apex_lean_deg=4.0), t_end=120.0)
+    r2 = nav2.report(mem2)[0]
+    assert not r2["reached"] and r2["limit"] == "wall"
+
+
+def test_timeout_counts_time_without_progress_not_the_try_length():
+    br = y_anatomy()
+    # the path (60 mm from the tip at 10 mm/s) takes about 6 s, more than twice the 2 s timeout: it progresses, so no timeout
+    nav = make_nav(br, [TARGET_R], timeout=2.0)
+    mem, _ = run(nav, FakeTip(br, omega=3.0))
+    r = nav.report(mem)[0]
+    assert r["reached"] and r["tries"] == 1 and r["time_s"] > 2 * 2.0
+    # a tip that never moves (and a stall length too long to notice) times out 2 s into each try
+    nav = make_nav(br, [TARGET_R], timeout=2.0, stall_length=10.0, max_tries=2)
+    mem, _ = run(nav, FakeTip(br, stuck=True))
+    r = nav.report(mem)[0]
+    assert not r["reached"] and [f[0] for f in r["failures"]] == ["timeout", "timeout"]
+    fails = [t for t, text in mem["events"] if "failed" in text] if mem["events"] else []
+    assert fails and fails[0] == pytest.approx(2.0, abs=0.05)
 
 
 def test_bad_settings_are_refused():

@@ -12,18 +12,23 @@ Per control tick of a try:
 * it aims at the path point ``lookahead`` local radii ahead; within ``early_steer`` radii
   before a carina (where the plan leaves a branch for a child) it aims at the child branch,
   two radii past the carina, so the field turns the tip into the right child *before* the
-  junction;
+  junction; with a strategy's ``carina_bias`` > 0 that aim point is moved ``carina_bias`` local
+  radii off the child's centerline, away from its sibling branches (an operator keeps the tip on
+  the far side of the carina's apex: it neither jams on the apex nor slides into the sibling);
 * the commanded field direction is the tip heading h rotated towards the aim u by
   a = min(max_angle, gain x angle(h, u)) (up to 90 deg: the deviation of maximum torque);
 * a try ends **reached** when the tip is within ``radius`` of the target; it **fails** when the
   tip is nearer a branch off the plan than the plan by more than half a local radius
   (*wrong branch*), when the insertion grows by ``stall_length`` while s grows by less than a
   quarter of it (*stall*), when s passes the target by more than ``radius`` (*overshoot*),
-  at the insertion limit or after ``timeout``.
+  at the insertion limit or when the tip has not progressed by half a local radius along the
+  plan for ``timeout`` (*timeout*: a slow, pulsed try that progresses is not cut short).
 
 After a failed try it retracts until the tip is ``retract_margin`` radii behind the last carina
-before the failure point and tries again with the next :class:`Strategy` (other lookahead,
-gain, speed, pulsed insertion), at most ``max_tries`` tries per target; then it gives the
+before the failure point (a carina up to two radii ahead of it counts: a tip jammed on the apex
+backs off that carina, not the one before) and tries again with the next :class:`Strategy`
+(other lookahead, gain, speed, pulsed insertion, aim on the carina's far side), at most
+``max_tries`` tries per target; then it gives the
 target up and names the limit that stopped it:
 
 * ``field authority``: the field measured at the tip stayed below 80 % of the commanded
@@ -77,6 +82,7 @@ class NavigationPlan:
     chain: tuple              # branch ids from the root to the target's branch
     carinas: tuple            # arc lengths (m) where the plan enters the next branch of the chain
     bending_deg: float        # angle between the path's first and last tangents
+    carina_away: tuple = ()   # per carina: unit vector across the child, away from its siblings (or 0)
 
 
 @dataclass(frozen=True)
@@ -90,12 +96,15 @@ class Strategy:
     max_angle_deg: float = 90.0
     speed_factor: float = 1.0
     pulse_s: float = 0.0      # > 0: advance and pause alternately for this long (s)
+    carina_bias: float = 0.0  # aim this many radii off the child's centerline, away from its siblings
 
 
 DEFAULT_STRATEGIES = (
     Strategy("follow"),
     Strategy("early_steer_slow", lookahead=3.0, early_steer=6.0, gain=5.0, speed_factor=0.5),
     Strategy("pulsed", lookahead=1.5, early_steer=4.0, gain=6.0, speed_factor=0.5, pulse_s=0.4),
+    Strategy("pulsed_far_side", lookahead=1.5, early_steer=6.0, gain=6.0, speed_factor=0.5, pulse_s=0.4,
+             carina_bias=0.75),
 )
 
 
@@ -104,6 +113,32 @@ def _angle(a, b) -> float:
     if na < 1e-15 or nb < 1e-15:
         return 0.0
     return math.degrees(math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b)))
+
+
+def _away_from_siblings(by_id, child, r) -> np.ndarray:
+    """Unit vector across ``child``'s first ``3 r`` of centerline, pointing away from the mean
+    direction of the branches that leave its parent at the same junction (zero if none)."""
+    def start_dir(b):
+        pts = np.asarray(b.points, float)
+        d = np.linalg.norm(pts - pts[0], axis=1)
+        k = int(np.argmax(d >= 3.0 * r)) if (d >= 3.0 * r).any() else len(pts) - 1
+        v = pts[k] - pts[0]
+        n = np.linalg.norm(v)
+        return v / n if n > 1e-12 else None
+
+    tc = start_dir(child)
+    if tc is None:
+        return np.zeros(3)
+    p0 = np.asarray(child.points[0], float)
+    sib = [start_dir(b) for b in by_id.values() if b.parent == child.parent and b.id != child.id
+           and len(b.points) and np.linalg.norm(np.asarray(b.points[0], float) - p0) <= 2.0 * r]
+    sib = [v for v in sib if v is not None]
+    if not sib:
+        return np.zeros(3)
+    ts = np.mean(sib, axis=0)
+    w = -(ts - (ts @ tc) * tc)
+    n = np.linalg.norm(w)
+    return w / n if n > 1e-9 else np.zeros(3)
 
 
 def plan_to_target(branches, name: str, position, branch_id: int) -> NavigationPlan:
@@ -144,9 +179,11 @@ def plan_to_target(branches, name: str, position, branch_id: int) -> NavigationP
     P, Rr = P[keep], Rr[keep]
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     carinas = tuple(float(s[j]) for j in joins if j <= k)
+    away = tuple(_away_from_siblings(by_id, chain[i + 1], float(Rr[min(j, len(Rr) - 1)]))
+                 for i, j in enumerate(joins) if j <= k)
     t0 = P[min(1, len(P) - 1)] - P[0]
     t1 = P[-1] - P[max(len(P) - 2, 0)]
-    return NavigationPlan(name, pos, P, s, Rr, tuple(b.id for b in chain), carinas, _angle(t0, t1))
+    return NavigationPlan(name, pos, P, s, Rr, tuple(b.id for b in chain), carinas, _angle(t0, t1), away)
 
 
 @dataclass
@@ -163,7 +200,7 @@ class Navigator:
     max_insertion: float
     field_magnitude: float
     strategies: tuple = DEFAULT_STRATEGIES
-    max_tries: int = 3
+    max_tries: int = 4
     stall_length: float = 0.01
     retract_margin: float = 3.0
     timeout: float = 30.0
@@ -189,7 +226,7 @@ class Navigator:
         return {"try": 0, "t_start": t, "closest": math.inf, "fails": (), **self._fresh_try(t, None)}
 
     def _fresh_try(self, t, q) -> dict:
-        return {"try_t0": t, "stall_q": q, "stall_s": None, "short_t": 0.0, "last_t": t,
+        return {"try_t0": t, "stall_q": q, "stall_s": None, "short_t": 0.0, "last_t": t, "best_s": None, "prog_t": t,
                 "max_dev": 0.0, "max_bend": 0.0, "max_field": 0.0, "sat": False, "off": 0.0,
                 "retract_to": None}
 
@@ -209,13 +246,15 @@ class Navigator:
         return bool(d[off].min() + 0.5 * r < lateral)
 
     def aim(self, plan: NavigationPlan, p, s, r, strat: Strategy):
-        ahead = s + strat.lookahead * r
-        for c in plan.carinas:
+        ahead, shift = s + strat.lookahead * r, None
+        for i, c in enumerate(plan.carinas):
             if s <= c <= s + strat.early_steer * r:
                 ahead = max(ahead, c + 2.0 * r)
+                if strat.carina_bias > 0 and i < len(plan.carina_away):
+                    shift = strat.carina_bias * r * np.asarray(plan.carina_away[i], float)
                 break
         j = min(int(np.searchsorted(plan.s, ahead)), len(plan.path) - 1)
-        u = plan.path[j] - p
+        u = plan.path[j] - p if shift is None else plan.path[j] + shift - p
         n = np.linalg.norm(u)
         return u / n if n > 1e-12 else plan.path[-1] - plan.path[-2]
 
@@ -240,6 +279,8 @@ class Navigator:
             s, lat, r = self.locate(plan, p)
             if mem["stall_s"] is None:
                 mem["stall_q"], mem["stall_s"] = q, s
+            if mem["best_s"] is None or s > mem["best_s"] + 0.5 * r:
+                mem["best_s"], mem["prog_t"] = s, t
             if b_tip is not None:
                 bn = float(np.linalg.norm(b_tip))
                 mem["max_field"] = max(mem["max_field"], bn)
@@ -258,7 +299,7 @@ class Navigator:
                 reason = "overshoot"
             if reason is None and q >= self.max_insertion - 1e-6:
                 reason = "insertion limit"
-            if reason is None and t - mem["try_t0"] > self.timeout:
+            if reason is None and t - mem["prog_t"] > self.timeout:
                 reason = "timeout"
             u = self.aim(plan, p, s, r, strat)
             if reason is not None:
@@ -317,7 +358,7 @@ class Navigator:
                             f"({limit}), closest approach {1e3 * mem['closest']:.1f} mm")
         if mem["try"] >= self.max_tries:
             return self._finish(mem, t, plan, False, limit, reason)
-        behind = [c for c in plan.carinas if c < s]
+        behind = [c for c in plan.carinas if c < s + 2.0 * r]
         back = (s - behind[-1]) if behind else 0.0
         mem.update(phase="retract_retry", since=t,
                    retract_to=max(self.home, q - back - self.retract_margin * r))

@@ -49,7 +49,8 @@ class Case:
 CASES = [
     Case("validation1/true", "Validation I (phantom)", "validation1_phantom", "true", "rod_targets",
          "teleoperated along one recorded trajectory; sim vs experiment RMS 3.18 mm, 3.02 deg",
-         "every outlet, 29 G, zero force", NAV + ["simulation.duration=120"]),
+         "every outlet, 29 G, zero force",
+         NAV + ["simulation.duration=240", "rod_control.max_insertion=0.12"]),  # as the reference variant
     Case("validation1/reference", "Validation I (phantom)", "validation1_phantom_reference_stiffness", "reference",
          "rod_targets", "teleoperated along one recorded trajectory; sim vs experiment RMS 3.18 mm, 3.02 deg",
          "every outlet, 29 G, zero force"),
@@ -132,14 +133,47 @@ def rod_targets_figures(m) -> str:
     return "; ".join(parts) + ". " + ", ".join(extra)
 
 
-def path_figures(m) -> str:
+def lateral_history(scenario_name: str, overrides, run_dir: Path, robot: str):
+    """(time s, lateral distance m of the tip from the followed centerline) per logged sample while
+    the tip is past the path's start, as in the run's metrics (builders/rod_metrics.py): the
+    path is the scenario's own (rod_control.path_target on its anatomy), sampled every 0.2 mm."""
+    import pandas as pd
+
+    from magdrake.builders.rod_anatomy import centerline_to_target, geometry_anatomy
+    from magdrake.models.trajectory import PathTrajectory
+    from magdrake.scenario_io import load_scenario
+
+    s = load_scenario(scenario_name, list(overrides))
+    rc = s.rod_control
+    anatomy, X_WA = geometry_anatomy(s)
+    path = PathTrajectory(centerline_to_target(anatomy, rc.path_target, X_WA), None, rc.insertion_speed, 0.0,
+                          rc.path_degree, "path_tangent")
+    grid = path.position_at_arclength(np.linspace(0, path.total_length, max(int(path.total_length / 2e-4), 2)))
+    d = pd.read_csv(run_dir / "timeseries.csv")
+    tip = d[[f"{robot}.tip_{c}_m" for c in "xyz"]].to_numpy()
+    lat = np.array([np.min(np.linalg.norm(grid - p, axis=1)) for p in tip])
+    ins = d[f"{robot}.insertion_m"].to_numpy()
+    moving = ins > ins[0] + 1e-9
+    return d["time_s"].to_numpy()[moving], lat[moving]
+
+
+def path_figures(m, case: Case | None = None, run_dir: Path | None = None) -> str:
     r = _rod(m)
     lat = r.get("lateral_error_rms_m")
     if lat is None:
         return "no path metrics"
-    return (f"lateral {1e3 * lat:.2f} mm RMS ({1e3 * r['lateral_error_max_m']:.1f} max), heading "
+    text = (f"lateral {1e3 * lat:.2f} mm RMS ({1e3 * r['lateral_error_max_m']:.1f} max), heading "
             f"{r.get('heading_error_rms_deg', float('nan')):.2f} deg RMS, path completed "
             f"{'yes' if r.get('path_completed') else 'no'}, {_contact(r)}")
+    t_hit = r.get("first_contact_time_s")
+    if t_hit is not None and case is not None and run_dir is not None and (run_dir / "timeseries.csv").is_file():
+        robot = next(n for n, v in m["robots"].items() if v is r)
+        t, la = lateral_history(case.scenario, case.overrides, run_dir, robot)
+        before = la[t < t_hit]
+        if len(before):
+            text += (f"; before the first wall contact (at {t_hit:.2f} s): lateral {1e3 * np.sqrt(np.mean(before**2)):.2f}"
+                     f" mm RMS ({1e3 * before.max():.1f} max)")
+    return text
 
 
 def capsule_figures(m) -> str:
@@ -219,7 +253,7 @@ def figures(case: Case, m: dict, run_dir: Path) -> str:
     if case.kind == "rod_targets":
         return head + rod_targets_figures(m)
     if case.kind == "path":
-        return head + path_figures(m)
+        return head + path_figures(m, case, run_dir)
     if case.kind == "validation2":
         return head + validation2_figures(m, run_dir)
     return head + capsule_figures(m)
@@ -318,9 +352,9 @@ VARIANTS_TEXT = """## Variants: each difference from the true-stiffness scenario
 |---|---|---|---|---|
 | case1_bronchoscopy_{basic,design1,design2}_reference_stiffness | `robots[0].youngs_modulus` | 100 MPa | 6.25 MPa (E/16) | reference_implementation_notes.md, Pitfalls: its catheter bending stiffness is 1/16 of the specified tube's (a radius halved twice) |
 | same | `rod_control.input` | replay of the scripted operator | navigator | issue 17, Required 1 (the paper's operator is a human with a haptic device) |
-| same | `simulation.duration` | 24 s | 120 s | four targets with up to three tries each |
+| same | `simulation.duration` | 24 s | 120 s | four targets with up to four tries each |
 | validation1_phantom_reference_stiffness | `robots[0].youngs_modulus` | 120 MPa (paper Table I) | 7.5 MPa (E/16) | as above |
-| same | `rod_control.input`, duration | replay, 40 s | navigator, 120 s | three outlets with retries |
+| same | `rod_control.input`, duration, `max_insertion` | replay, 40 s, 0.11 m | navigator, 240 s, 0.12 m | three outlets with up to four tries each; the farthest target is 107 mm of centerline in and the rod runs about 6 mm longer in the bends (0.11 m stopped the navigator 3.4 mm short); the true-stiffness navigator row uses the same three settings (`--cases validation1/true` overrides them), so the two rows differ in E only |
 | case2_aortic_eight_coils_reference_stiffness | `robots[0].youngs_modulus` | 160 MPa (reference scene) | 10 MPa (E/16) | as above |
 | same | coils | cored, 30 mm winding radius, 850 turns, 35 A, loop model | air core, 0.05 m radius, 100 turns, point dipole, 1e5 A limit | reference_implementation_notes.md: scene parameters (radius, turns, centres, axes) and Pitfalls (air-core point dipoles, unconstrained pseudo-inverse asking ~50 kA) |
 

@@ -46,7 +46,9 @@ class FakeTip:
     heading turns towards the field direction at <= ``omega`` rad/s within ``bend_max_deg`` of
     the entry axis (the bending bound)."""
 
-    def __init__(self, branches, omega=3.0, bend_max_deg=90.0, stuck=False, tilt_deg=0.0, apex_lean_deg=None):
+    def __init__(self, branches, omega=3.0, bend_max_deg=90.0, stuck=False, tilt_deg=0.0, apex_lean_deg=None,
+                 q_max=math.inf):
+        self.q_max = q_max  # the drive's own stop
         self.apex_lean = None if apex_lean_deg is None else math.sin(math.radians(apex_lean_deg))
         self.br = {b.id: b for b in branches}
         self.b, self.arc = 0, 0.005
@@ -77,7 +79,7 @@ class FakeTip:
             h = math.cos(step) * self.h + math.sin(step) * w / np.linalg.norm(w)
             if math.acos(np.clip(h @ self.axis, -1, 1)) <= self.bend_max:
                 self.h = h / np.linalg.norm(h)
-        dq = v * dt
+        dq = min(v * dt, self.q_max - self.q)
         self.q = max(0.0, self.q + dq)
         if self.stuck:
             return
@@ -260,13 +262,31 @@ def test_timeout_counts_time_without_progress_not_the_try_length():
     mem, _ = run(nav, FakeTip(br, omega=3.0))
     r = nav.report(mem)[0]
     assert r["reached"] and r["tries"] == 1 and r["time_s"] > 2 * 2.0
-    # a tip that never moves (and a stall length too long to notice) times out 2 s into each try
-    nav = make_nav(br, [TARGET_R], timeout=2.0, stall_length=10.0, max_tries=2)
+    # a tip that never moves times out 0.5 s into each try (before 3 radii of insertion, a stall)
+    nav = make_nav(br, [TARGET_R], timeout=0.5, stall_length=10.0, max_tries=2)
     mem, _ = run(nav, FakeTip(br, stuck=True))
     r = nav.report(mem)[0]
     assert not r["reached"] and [f[0] for f in r["failures"]] == ["timeout", "timeout"]
-    fails = [t for t, text in mem["events"] if "failed" in text] if mem["events"] else []
-    assert fails and fails[0] == pytest.approx(2.0, abs=0.05)
+    fails = [t for t, text in mem["events"] if "failed" in text]
+    assert fails and fails[0] == pytest.approx(0.5, abs=0.05)
+
+
+def test_stall_length_is_at_most_three_local_radii():
+    br = y_anatomy()
+    nav = make_nav(br, [TARGET_R], stall_length=1.0, max_tries=1)  # 1 m: the lumen's 3 r = 12 mm decides
+    mem, _ = run(nav, FakeTip(br, stuck=True))
+    r = nav.report(mem)[0]
+    assert r["failures"][0][0] == "stall"
+    # at 10 mm/s from q = 0: 12 mm of insertion take 1.2 s
+    assert [t for t, text in mem["events"] if "failed" in text][0] == pytest.approx(1.2, abs=0.05)
+
+
+def test_the_insertion_limit_is_named_when_the_drive_stops_just_short_of_it():
+    br = y_anatomy()
+    nav = make_nav(br, [TARGET_R], max_insertion=0.030, max_tries=1)
+    mem, _ = run(nav, FakeTip(br, q_max=0.0295))  # the target needs ~55 mm of insertion
+    r = nav.report(mem)[0]
+    assert not r["reached"] and r["failures"][0][0] == "insertion limit" and r["limit"] == "insertion limit"
 
 
 def test_bad_settings_are_refused():

@@ -19,9 +19,10 @@ Per control tick of a try:
   a = min(max_angle, gain x angle(h, u)) (up to 90 deg: the deviation of maximum torque);
 * a try ends **reached** when the tip is within ``radius`` of the target; it **fails** when the
   tip is nearer a branch off the plan than the plan by more than half a local radius
-  (*wrong branch*), when the insertion grows by ``stall_length`` while s grows by less than a
-  quarter of it (*stall*), when s passes the target by more than ``radius`` (*overshoot*),
-  at the insertion limit or when the tip has not progressed by half a local radius along the
+  (*wrong branch*), when the insertion grows by ``stall_length`` (at most three local radii: a
+  narrow lumen buckles a pushed rod sooner) while s grows by less than a quarter of it (*stall*),
+  when s passes the target by more than ``radius`` (*overshoot*), at the insertion limit (within
+  1 mm: the drive stops just short of it) or when the tip has not progressed by half a local radius along the
   plan for ``timeout`` (*timeout*: a slow, pulsed try that progresses is not cut short).
 
 After a failed try it retracts until the tip is ``retract_margin`` radii behind the last carina
@@ -291,13 +292,13 @@ class Navigator:
             reason = None
             if self.wrong_branch(plan, p, lat, r):
                 reason = "wrong branch"
-            elif q - mem["stall_q"] >= self.stall_length:
+            elif q - mem["stall_q"] >= min(self.stall_length, 3.0 * r):
                 if s - mem["stall_s"] < 0.25 * (q - mem["stall_q"]):
                     reason = "stall"
                 mem["stall_q"], mem["stall_s"] = q, s
             if reason is None and s > plan.s[-1] + self.radius:
                 reason = "overshoot"
-            if reason is None and q >= self.max_insertion - 1e-6:
+            if reason is None and q >= self.max_insertion - 1e-3:
                 reason = "insertion limit"
             if reason is None and t - mem["prog_t"] > self.timeout:
                 reason = "timeout"

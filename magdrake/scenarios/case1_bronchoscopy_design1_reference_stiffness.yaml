@@ -5,7 +5,7 @@
 #   stiffness is 1/16 of the specified tube's (its beam radius is halved twice;
 #   reference_implementation_notes.md, "Pitfalls"), so E/16 gives its E I with our true section.
 # - rod_control.input navigator (plans along the bronchial tree's centerline graph, steers into the
-#   child before each carina, retracts and retries up to three times; a competent operator, as the
+#   child before each carina, retracts and retries up to four times; a competent operator, as the
 #   paper's haptic-device user) instead of the scripted operator's replay file.
 # - duration 120 s: four targets with retries.
 # Field magnitudes (12 / 24 G) and moments (350 / 700 A m^2, tip 0.03 / 0.05 A m^2) are the paper's
@@ -13,7 +13,7 @@
 name: case1_bronchoscopy_design1_reference_stiffness
 description: "bronchoscope, 24 G arm-held magnet (700 A m^2), tip 0.03 A m^2: the reference simulator's E I (E/16), navigator (paper case I, reference stiffness)"
 simulation:
-  duration: 120.0  # four targets, up to three tries each (the navigator is done before)
+  duration: 120.0  # four targets, up to four tries each (the navigator is done before)
   control_rate: 33.0
   log_rate: 33.0
 plant_config: {time_step: 0.002}

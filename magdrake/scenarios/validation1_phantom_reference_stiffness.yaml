@@ -6,12 +6,15 @@
 #   "Pitfalls"), so E/16 gives its E I with our true section.
 # - rod_control.input navigator instead of the recorded replay (the paper's user teleoperated one
 #   trajectory with a keyboard; our goal is every outlet, with the paper's 29 G and zero force).
-# - duration 120 s: three outlets with retries.
+# - duration 240 s: three outlets with up to four tries each.
+# - max_insertion 0.12 m instead of 0.11 m (the replay's stop): the farthest target (outlet_lower_down) is
+#   107 mm of centerline in and the rod runs ~6 mm longer in the bends; 0.11 m stopped the navigator 3.4 mm
+#   short. benchmarks/paper_cases.py gives the true-stiffness navigator run the same three settings.
 # Field (29 G), force (zero, eq. 32), 17.5 A m^2 actuating magnet, 20 Hz, friction 0.1: the paper's.
 name: validation1_phantom_reference_stiffness
 description: "catheter in the planar phantom, 29 G open-loop field, zero force: the reference simulator's E I (E/16), navigator to each outlet (paper validation I, reference stiffness)"
 simulation:
-  duration: 120.0  # three outlets, up to three tries each
+  duration: 240.0  # three outlets, up to four tries each (stopped once the navigator is done)
   control_rate: 20.0
   log_rate: 40.0
 plant_config: {time_step: 0.002}
@@ -54,6 +57,6 @@ rod_control:
   target_radius: 0.002
   introducer_length: 0.28
   insertion_speed: 0.01
-  max_insertion: 0.11
+  max_insertion: 0.12  # the farthest target (outlet_lower_down) is 107 mm of centerline in; the rod runs ~6 mm longer in the bends
   operator_home_insertion: 0.02  # retract to 20 mm, before the first bend
   operator_retract_speed: 0.02  # slower than the default 40 mm/s, at which the rod snapped across the bends

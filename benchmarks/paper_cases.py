@@ -266,7 +266,7 @@ def run_case(case: Case, runs: Path, reuse: bool) -> tuple[dict | None, str, flo
     """(metrics or None, note, process CPU s of the run)."""
     out = runs / case.key.replace("/", "__")
     if reuse and (out / "metrics.json").is_file():
-        return json.loads((out / "metrics.json").read_text()), f"reused {out.name}", float("nan")
+        return json.loads((out / "metrics.json").read_text()), f"reused {out.name}", _recorded_cpu(out)
     from magdrake.runner import run_scenario
     from magdrake.scenario_io import load_scenario
 
@@ -278,7 +278,20 @@ def run_case(case: Case, runs: Path, reuse: bool) -> tuple[dict | None, str, flo
             shutil.rmtree(out)
     c0 = time.process_time()
     m = run_scenario(s, out)
-    return m, "run here", time.process_time() - c0
+    cpu = time.process_time() - c0
+    (out / CPU_FILE).write_text(json.dumps({"cpu_s": cpu, "sim_time_s": m.get("sim_time_s")}) + "\n")
+    return m, "run here", cpu
+
+
+#: Process CPU time of a run, kept in its folder so that a reused run still shows it.
+CPU_FILE = "paper_cases_cpu.json"
+
+
+def _recorded_cpu(out: Path) -> float:
+    try:
+        return float(json.loads((out / CPU_FILE).read_text())["cpu_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return float("nan")
 
 
 #: Figures documented earlier, shown (labelled as such) for a case not run in this session.
@@ -326,10 +339,14 @@ def write_doc(rows, path: Path, machine: str):
         "(`bending bound`: the commanded field was at 90 deg to the tip, the torque at its maximum, and the tip",
         "still more than 15 deg off its aim; `field authority`: the field at the tip below 80 % of the",
         "commanded one; `wall`: a stall or a slide into the wrong branch with the field able to turn the tip).",
-        "Navigator runs are long (120 s simulated) and the navigator is usually done well before: those marked",
-        "\"stopped at N s, the navigator done\" were interrupted (SIGINT; the runner keeps the results) once",
-        "the navigator had finished every target. A row \"not run in this session\" was not run for want of",
-        "CPU time on the shared machine; where earlier figures exist they are shown, labelled with their source.",
+        "Its four tries per target: `follow`, `early_steer_slow`, `pulsed`, `pulsed_far_side` (aiming on the",
+        "carina's far side, away from the sibling branch), each after retracting behind the carina.",
+        "Navigator runs are long (120 s or 240 s simulated) and the navigator is usually done well before: those",
+        "marked \"stopped at N s, the navigator done\" were interrupted (SIGINT; the runner keeps the results) once",
+        "the navigator had finished every target (its command held at zero speed for 3 s). The source column",
+        "gives each run's simulated time, process CPU time (build and run, one core, the machine shared with",
+        "other jobs) and RTFcpu (simulated over CPU time). A row \"not run in this session\" was not run for want",
+        "of CPU time on the shared machine; where earlier figures exist they are shown, labelled with their source.",
         "",
         f"Machine: {machine}.",
         "",
@@ -409,7 +426,7 @@ def main(argv=None) -> int:
                     f"simulation.duration={args.duration:g}"]
             m, note, cpu = run_case(case, runs, args.reuse)
         elif (out / "metrics.json").is_file() and (args.reuse or args.no_run):
-            m, note = json.loads((out / "metrics.json").read_text()), f"reused {out.name}"
+            m, note, cpu = json.loads((out / "metrics.json").read_text()), f"reused {out.name}", _recorded_cpu(out)
         if m is None:
             text = "not run in this session" + (f"; documented before: {DOCUMENTED[case.key]}"
                                                 if case.key in DOCUMENTED else "")
@@ -422,6 +439,8 @@ def main(argv=None) -> int:
                 note += f", {m['sim_time_s']:.0f} s simulated"
             if math.isfinite(cpu):
                 note += f", {cpu:.0f} s CPU"
+                if m.get("sim_time_s"):
+                    note += f", RTFcpu {m['sim_time_s'] / cpu:.2f}"
         met = goal_met(case, m)
         rows.append((case, text, note, met))
         print(f"{case.key:26s} | paper: {case.paper}\n{'':26s} | ours:  {text}\n{'':26s} | goal met: {met} ({note})",

@@ -228,17 +228,30 @@ def validation2_measure(run_dir: Path) -> dict:
     ax_plane[:, 2] = 0.0  # its yaw: the long axis projected on the surface plane
     ang = _axis_angle_deg(ax_plane + 1e-15, across)
     timed = np.linalg.norm(p - q, axis=1)
+    # the planned path turns its heading at once at each corner; the capsule's yaw follows with a
+    # lag that an experiment shares: the orientation error from SETTLE s after the latest corner on
+    t = d["time_s"].to_numpy()
+    corner = np.r_[True, np.any(np.abs(np.diff(hq, axis=0)) > 1e-6, axis=1)]
+    last = np.maximum.accumulate(np.where(corner, t, -np.inf))
+    settled = t - last >= SETTLE_S
     return {"position_rms_m": float(np.sqrt(np.mean(dist**2))), "position_max_m": float(dist.max()),
             "orientation_rms_deg": float(np.sqrt(np.mean(ang**2))), "orientation_max_deg": float(ang.max()),
+            "orientation_settled_rms_deg": float(np.sqrt(np.mean(ang[settled]**2))) if settled.any() else None,
             "time_matched_position_rms_m": float(np.sqrt(np.mean(timed**2)))}
+
+
+#: Validation II: seconds after a corner of the planned path from which the capsule's yaw counts as settled.
+SETTLE_S = 3.0
 
 
 def validation2_figures(m, run_dir: Path) -> str:
     v = validation2_measure(run_dir)
     return (f"trajectory vs trajectory (planned square wave standing in for the experiment): "
             f"{1e3 * v['position_rms_m']:.2f} mm RMS ({1e3 * v['position_max_m']:.1f} max), "
-            f"{v['orientation_rms_deg']:.2f} deg RMS ({v['orientation_max_deg']:.0f} max); against the moving "
-            f"desired point instead: {1e3 * v['time_matched_position_rms_m']:.2f} mm RMS")
+            f"{v['orientation_rms_deg']:.2f} deg RMS ({v['orientation_max_deg']:.0f} max)"
+            + (f", {v['orientation_settled_rms_deg']:.2f} deg RMS from {SETTLE_S:g} s after each corner on"
+               if v["orientation_settled_rms_deg"] is not None else "")
+            + f"; against the moving desired point instead: {1e3 * v['time_matched_position_rms_m']:.2f} mm RMS")
 
 
 def figures(case: Case, m: dict, run_dir: Path) -> str:

@@ -60,8 +60,30 @@ def test_validation2_measure_closed_form(pc, tmp_path):
     assert v["position_max_m"] == pytest.approx(dist.max(), rel=1e-3)
     assert v["orientation_rms_deg"] == pytest.approx(10.0, abs=1e-6)
     assert v["orientation_max_deg"] == pytest.approx(10.0, abs=1e-6)
+    assert v["orientation_settled_rms_deg"] == pytest.approx(10.0, abs=1e-6)  # no corner: settled from 3 s
     # against the moving desired point instead: sqrt(lag^2 + offset^2) at every sample
     assert v["time_matched_position_rms_m"] == pytest.approx(math.hypot(2e-3, 1e-3), rel=1e-9)
+
+
+def test_validation2_orientation_settled_after_corners(pc, tmp_path):
+    """One 90 deg corner at 5 s: the capsule's axis takes 2 s to follow (error 90 deg, then 0);
+    from 3 s after the corner on (and from 3 s after the start) the error is 0."""
+    t = np.linspace(0.0, 10.0, 1001)
+    turned = t >= 5.0
+    head = np.where(turned[:, None], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0])
+    axis = np.where((t >= 7.0)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])  # across the heading, 2 s late
+    qx = np.where(turned, 0.02, 0.004 * t)
+    qy = np.where(turned, 0.004 * (t - 5.0), 0.0)
+    d = pd.DataFrame({"time_s": t, "capsule.x_m": qx, "capsule.y_m": qy, "capsule.axis_x": axis[:, 0],
+                      "capsule.axis_y": axis[:, 1], "capsule.axis_z": 0 * t, "capsule.desired_x_m": qx,
+                      "capsule.desired_y_m": qy, "capsule.desired_heading_x": head[:, 0],
+                      "capsule.desired_heading_y": head[:, 1], "capsule.desired_heading_z": 0 * t})
+    (tmp_path / "v2").mkdir()
+    d.to_csv(tmp_path / "v2" / "timeseries.csv", index=False)
+    v = pc.validation2_measure(tmp_path / "v2")
+    lagging = (t >= 5.0) & (t < 7.0)
+    assert v["orientation_rms_deg"] == pytest.approx(90.0 * np.sqrt(lagging.mean()), rel=1e-6)
+    assert v["orientation_settled_rms_deg"] == pytest.approx(0.0, abs=1e-6)
 
 
 def _nav(reached, limits=None):

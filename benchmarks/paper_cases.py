@@ -327,16 +327,41 @@ DOCUMENTED = {
 
 EXPLAIN = {
     "validation1": "The paper compares one teleoperated trajectory with its experiment (no experiment data here); "
-                   "our measure is whether the navigator reaches each outlet with the paper's 29 G and zero force.",
+                   "our measure is whether the navigator reaches each outlet with the paper's 29 G and zero force. "
+                   "With the true tube (E 120 MPa, E I 2.4e-5 N m^2) the largest magnetic torque, 0.025 A m^2 x "
+                   "2.9 mT = 7.3e-5 N m, bends the free tip to a curvature of only 3 1/m: it cannot leave the "
+                   "outer wall of the bend before the first bifurcation and every try for the lower outlets slides "
+                   "into the upper branch (bending bound). With E/16 the curvature is 48 1/m and the navigator "
+                   "reaches all three outlets (the lower ones on the pulsed and far-side tries); its peak wall "
+                   "forces (up to 18 N, above 5 N for 2.4 s of the 87 s in the logged samples) come from the rod "
+                   "pushed against a carina apex or at the insertion end before a stall is detected.",
     "validation2": "Trajectory against trajectory as in the paper's Fig. 7(e-f); the experiment's trajectory is not "
                    "public, so the planned square wave stands in for it: the figure is the simulated capsule's "
-                   "distance from that path, not a sim-vs-experiment error.",
-    "case1": "The true tube (E 100 MPa) is 16 times stiffer than the reference simulator's effective one, so with "
-             "the paper's fields the magnet bends it less and the walls decide; the E/16 variant is the paper's "
-             "physics.",
+                   "distance from that path, not a sim-vs-experiment error. The planned path turns its heading "
+                   "at once at each corner while the capsule yaws in place for a few seconds (a lag an experiment "
+                   "shares), so the orientation RMS is also given from 3 s after each corner on.",
+    "case1": "The true tube (E 100 MPa) is 16 times stiffer than the reference simulator's effective one: with the "
+             "paper's fields the navigator reaches no target in any design, every try sliding into the wrong "
+             "branch with the field at 90 deg to the tip (bending bound; max bending 39-40 deg, the walls' "
+             "doing). With E/16, the paper's physics, the ranking is the paper's: basic target 1, design 1 "
+             "targets 1-3, design 2 all four. Our max bending is the tip's angle from the entry axis over the "
+             "whole run, the walls' guidance included (in the retries too), so it exceeds the paper's free "
+             "bending figure for the basic case.",
     "case2": "The eight-coil layout's cored coils that fit give a few mT at the vessel, short of the 33 mT the true "
-             "tube needs; the reference variant uses its air-core dipole coils without current limits and E/16.",
-    "case3": "Use case III has no stiffness difference; one variant only.",
+             "tube needs. The reference variant (its air-core dipole coils without current limits, E/16) follows "
+             "the centerline closely until the tip passes the arch's apex (bending about 180 deg), where the "
+             "soft tube snaps about 20 mm off the centerline and touches the wall: the figure before the first "
+             "wall contact is given beside the whole run's. The true-stiffness rows are the layouts as specified "
+             "(three coils: rank 3, so orientation only and no lateral position control, docs/tracking_systems.md; "
+             "six coils: within the paper's figure; eight cored coils: short of field). Two single runs of the "
+             "reference variant on 2026-12-22, not adopted: the scene file's friction 0.004 instead of the "
+             "paper's Table 0.01 gave 8.70 mm RMS, first wall contact at 3.43 s (friction is not the cause); "
+             "the heading PID gains divided by 16 (the loop gain of the true tube's tuning) gave 6.55 mm RMS, "
+             "contact at 4.05 s (the gains matter, but they are not a reference-simulator parameter).",
+    "case3": "Use case III has no stiffness difference; one variant only. One arm: the far side of the square lies "
+             "at the edge of the UR5's reach, the elbow straightens and the singularity event fires, as the "
+             "paper's divergence; two arms: our lateral controller (docs/capsules.md) keeps the error below the "
+             "paper's figure.",
 }
 
 
@@ -344,7 +369,9 @@ def write_doc(rows, path: Path, machine: str):
     lines = [
         "# The paper's cases side by side (issue 17)",
         "",
-        "Written by `python benchmarks/paper_cases.py --write-doc` (do not edit the table by hand). Each row: the",
+        "Written by `python benchmarks/paper_cases.py --write-doc` (do not edit the table by hand; the runs can",
+        "be made a group at a time, `--cases case1_ validation1/`, and collected with `--no-run --write-doc`,",
+        "which reads each results folder under `runs/paper_cases`). Each row: the",
         "paper's figure in its units and measure, our figure, and the variant (`true`: the specified tube and",
         "coils; `reference`: the reference simulator's effective parameters, `*_reference_stiffness`).",
         "Teleoperated cases are driven by the navigator (`rod_control.input: navigator`, models/navigation.py):",
@@ -369,6 +396,10 @@ def write_doc(rows, path: Path, machine: str):
     for case, text, note, met in rows:
         lines.append(f"| {case.paper_case} | {case.variant} | {case.paper} | {case.goal or '-'} | {text} | {met} | "
                      f"`{case.scenario}` ({note}) |")
+    lines += ["", "## Goals of issue 17", ""]
+    for case, text, note, met in rows:
+        if case.goal:
+            lines.append(f"- {case.paper_case}, {case.variant}: {case.goal}: **{met}**")
     lines += ["", "## Why the figures differ", ""]
     for k, v in EXPLAIN.items():
         lines.append(f"- **{k}**: {v}")
@@ -412,7 +443,10 @@ def goal_met(case: Case, m: dict | None) -> str:
     if case.key.startswith("case2_eight"):
         lat = r.get("lateral_error_rms_m")
         ok = lat is not None and lat <= 2.21e-3 and not r.get("collision_count")
-        return "yes" if ok else (f"no ({1e3 * lat:.2f} mm)" if lat is not None else "no")
+        if ok or lat is None:
+            return "yes" if ok else "no"
+        n = r.get("collision_count") or 0
+        return f"no ({1e3 * lat:.2f} mm RMS" + (f", {n} wall contacts)" if n else ")")
     return "-"
 
 
@@ -449,7 +483,7 @@ def main(argv=None) -> int:
             except Exception as exc:  # a figure problem never hides the others
                 text = f"could not compute figures: {exc}"
             if m.get("sim_time_s") is not None:
-                note += f", {m['sim_time_s']:.0f} s simulated"
+                note += f", {m['sim_time_s']:.3g} s simulated"
             if math.isfinite(cpu):
                 note += f", {cpu:.0f} s CPU"
                 if m.get("sim_time_s"):

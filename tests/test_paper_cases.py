@@ -117,7 +117,9 @@ def test_goals_from_navigator_reports(pc):
                                            "collision_count": 0}}}
     assert pc.goal_met(c2, ok) == "yes"
     ok["robots"]["c"]["collision_count"] = 3
-    assert pc.goal_met(c2, ok).startswith("no")
+    assert pc.goal_met(c2, ok) == "no (2.00 mm RMS, 3 wall contacts)"
+    ok["robots"]["c"].update(collision_count=0, lateral_error_rms_m=2.3e-3)
+    assert pc.goal_met(c2, ok) == "no (2.30 mm RMS)"
     assert pc.goal_met(_case(pc, "case3_dual/true"), ok) == "-"
 
 
@@ -142,3 +144,5 @@ def test_write_doc_has_every_row_and_explanation(pc, tmp_path):
     for key in pc.EXPLAIN:
         assert f"**{key}**" in text
     assert "Machine: test machine." in text
+    goals = [c for c in pc.CASES if c.goal]
+    assert sum(ln.endswith("**not run**") for ln in text.splitlines()) == len(goals)

@@ -171,7 +171,8 @@ def path_figures(m, case: Case | None = None, run_dir: Path | None = None) -> st
         t, la = lateral_history(case.scenario, case.overrides, run_dir, robot)
         before = la[t < t_hit]
         if len(before):
-            text += (f"; before the first wall contact (at {t_hit:.2f} s): lateral {1e3 * np.sqrt(np.mean(before**2)):.2f}"
+            rms = np.sqrt(np.mean(before**2))
+            text += (f"; before the first wall contact (at {t_hit:.2f} s): lateral {1e3 * rms:.2f}"
                      f" mm RMS ({1e3 * before.max():.1f} max)")
     return text
 

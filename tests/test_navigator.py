@@ -257,7 +257,8 @@ def test_a_tip_jammed_on_the_apex_backs_off_and_the_far_side_try_passes():
 
 def test_timeout_counts_time_without_progress_not_the_try_length():
     br = y_anatomy()
-    # the path (60 mm from the tip at 10 mm/s) takes about 6 s, more than twice the 2 s timeout: it progresses, so no timeout
+    # the path (60 mm from the tip at 10 mm/s) takes about 6 s, more than twice the 2 s timeout:
+    # it progresses, so no timeout
     nav = make_nav(br, [TARGET_R], timeout=2.0)
     mem, _ = run(nav, FakeTip(br, omega=3.0))
     r = nav.report(mem)[0]

@@ -49,7 +49,8 @@ class Case:
 CASES = [
     Case("validation1/true", "Validation I (phantom)", "validation1_phantom", "true", "rod_targets",
          "teleoperated along one recorded trajectory; sim vs experiment RMS 3.18 mm, 3.02 deg",
-         "every outlet, 29 G, zero force", NAV + ["simulation.duration=120"]),
+         "every outlet, 29 G, zero force",
+         NAV + ["simulation.duration=240", "rod_control.max_insertion=0.12"]),  # as the reference variant
     Case("validation1/reference", "Validation I (phantom)", "validation1_phantom_reference_stiffness", "reference",
          "rod_targets", "teleoperated along one recorded trajectory; sim vs experiment RMS 3.18 mm, 3.02 deg",
          "every outlet, 29 G, zero force"),
@@ -132,14 +133,48 @@ def rod_targets_figures(m) -> str:
     return "; ".join(parts) + ". " + ", ".join(extra)
 
 
-def path_figures(m) -> str:
+def lateral_history(scenario_name: str, overrides, run_dir: Path, robot: str):
+    """(time s, lateral distance m of the tip from the followed centerline) per logged sample while
+    the tip is past the path's start, as in the run's metrics (builders/rod_metrics.py): the
+    path is the scenario's own (rod_control.path_target on its anatomy), sampled every 0.2 mm."""
+    import pandas as pd
+
+    from magdrake.builders.rod_anatomy import centerline_to_target, geometry_anatomy
+    from magdrake.models.trajectory import PathTrajectory
+    from magdrake.scenario_io import load_scenario
+
+    s = load_scenario(scenario_name, list(overrides))
+    rc = s.rod_control
+    anatomy, X_WA = geometry_anatomy(s)
+    path = PathTrajectory(centerline_to_target(anatomy, rc.path_target, X_WA), None, rc.insertion_speed, 0.0,
+                          rc.path_degree, "path_tangent")
+    grid = path.position_at_arclength(np.linspace(0, path.total_length, max(int(path.total_length / 2e-4), 2)))
+    d = pd.read_csv(run_dir / "timeseries.csv")
+    tip = d[[f"{robot}.tip_{c}_m" for c in "xyz"]].to_numpy()
+    lat = np.array([np.min(np.linalg.norm(grid - p, axis=1)) for p in tip])
+    ins = d[f"{robot}.insertion_m"].to_numpy()
+    moving = ins > ins[0] + 1e-9
+    return d["time_s"].to_numpy()[moving], lat[moving]
+
+
+def path_figures(m, case: Case | None = None, run_dir: Path | None = None) -> str:
     r = _rod(m)
     lat = r.get("lateral_error_rms_m")
     if lat is None:
         return "no path metrics"
-    return (f"lateral {1e3 * lat:.2f} mm RMS ({1e3 * r['lateral_error_max_m']:.1f} max), heading "
+    text = (f"lateral {1e3 * lat:.2f} mm RMS ({1e3 * r['lateral_error_max_m']:.1f} max), heading "
             f"{r.get('heading_error_rms_deg', float('nan')):.2f} deg RMS, path completed "
             f"{'yes' if r.get('path_completed') else 'no'}, {_contact(r)}")
+    t_hit = r.get("first_contact_time_s")
+    if t_hit is not None and case is not None and run_dir is not None and (run_dir / "timeseries.csv").is_file():
+        robot = next(n for n, v in m["robots"].items() if v is r)
+        t, la = lateral_history(case.scenario, case.overrides, run_dir, robot)
+        before = la[t < t_hit]
+        if len(before):
+            rms = np.sqrt(np.mean(before**2))
+            text += (f"; before the first wall contact (at {t_hit:.2f} s): lateral {1e3 * rms:.2f}"
+                     f" mm RMS ({1e3 * before.max():.1f} max)")
+    return text
 
 
 def capsule_figures(m) -> str:
@@ -194,17 +229,30 @@ def validation2_measure(run_dir: Path) -> dict:
     ax_plane[:, 2] = 0.0  # its yaw: the long axis projected on the surface plane
     ang = _axis_angle_deg(ax_plane + 1e-15, across)
     timed = np.linalg.norm(p - q, axis=1)
+    # the planned path turns its heading at once at each corner; the capsule's yaw follows with a
+    # lag that an experiment shares: the orientation error from SETTLE s after the latest corner on
+    t = d["time_s"].to_numpy()
+    corner = np.r_[True, np.any(np.abs(np.diff(hq, axis=0)) > 1e-6, axis=1)]
+    last = np.maximum.accumulate(np.where(corner, t, -np.inf))
+    settled = t - last >= SETTLE_S
     return {"position_rms_m": float(np.sqrt(np.mean(dist**2))), "position_max_m": float(dist.max()),
             "orientation_rms_deg": float(np.sqrt(np.mean(ang**2))), "orientation_max_deg": float(ang.max()),
+            "orientation_settled_rms_deg": float(np.sqrt(np.mean(ang[settled]**2))) if settled.any() else None,
             "time_matched_position_rms_m": float(np.sqrt(np.mean(timed**2)))}
+
+
+#: Validation II: seconds after a corner of the planned path from which the capsule's yaw counts as settled.
+SETTLE_S = 3.0
 
 
 def validation2_figures(m, run_dir: Path) -> str:
     v = validation2_measure(run_dir)
     return (f"trajectory vs trajectory (planned square wave standing in for the experiment): "
             f"{1e3 * v['position_rms_m']:.2f} mm RMS ({1e3 * v['position_max_m']:.1f} max), "
-            f"{v['orientation_rms_deg']:.2f} deg RMS ({v['orientation_max_deg']:.0f} max); against the moving "
-            f"desired point instead: {1e3 * v['time_matched_position_rms_m']:.2f} mm RMS")
+            f"{v['orientation_rms_deg']:.2f} deg RMS ({v['orientation_max_deg']:.0f} max)"
+            + (f", {v['orientation_settled_rms_deg']:.2f} deg RMS from {SETTLE_S:g} s after each corner on"
+               if v["orientation_settled_rms_deg"] is not None else "")
+            + f"; against the moving desired point instead: {1e3 * v['time_matched_position_rms_m']:.2f} mm RMS")
 
 
 def figures(case: Case, m: dict, run_dir: Path) -> str:
@@ -219,7 +267,7 @@ def figures(case: Case, m: dict, run_dir: Path) -> str:
     if case.kind == "rod_targets":
         return head + rod_targets_figures(m)
     if case.kind == "path":
-        return head + path_figures(m)
+        return head + path_figures(m, case, run_dir)
     if case.kind == "validation2":
         return head + validation2_figures(m, run_dir)
     return head + capsule_figures(m)
@@ -232,7 +280,7 @@ def run_case(case: Case, runs: Path, reuse: bool) -> tuple[dict | None, str, flo
     """(metrics or None, note, process CPU s of the run)."""
     out = runs / case.key.replace("/", "__")
     if reuse and (out / "metrics.json").is_file():
-        return json.loads((out / "metrics.json").read_text()), f"reused {out.name}", float("nan")
+        return json.loads((out / "metrics.json").read_text()), f"reused {out.name}", _recorded_cpu(out)
     from magdrake.runner import run_scenario
     from magdrake.scenario_io import load_scenario
 
@@ -244,7 +292,20 @@ def run_case(case: Case, runs: Path, reuse: bool) -> tuple[dict | None, str, flo
             shutil.rmtree(out)
     c0 = time.process_time()
     m = run_scenario(s, out)
-    return m, "run here", time.process_time() - c0
+    cpu = time.process_time() - c0
+    (out / CPU_FILE).write_text(json.dumps({"cpu_s": cpu, "sim_time_s": m.get("sim_time_s")}) + "\n")
+    return m, "run here", cpu
+
+
+#: Process CPU time of a run, kept in its folder so that a reused run still shows it.
+CPU_FILE = "paper_cases_cpu.json"
+
+
+def _recorded_cpu(out: Path) -> float:
+    try:
+        return float(json.loads((out / CPU_FILE).read_text())["cpu_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return float("nan")
 
 
 #: Figures documented earlier, shown (labelled as such) for a case not run in this session.
@@ -267,16 +328,41 @@ DOCUMENTED = {
 
 EXPLAIN = {
     "validation1": "The paper compares one teleoperated trajectory with its experiment (no experiment data here); "
-                   "our measure is whether the navigator reaches each outlet with the paper's 29 G and zero force.",
+                   "our measure is whether the navigator reaches each outlet with the paper's 29 G and zero force. "
+                   "With the true tube (E 120 MPa, E I 2.4e-5 N m^2) the largest magnetic torque, 0.025 A m^2 x "
+                   "2.9 mT = 7.3e-5 N m, bends the free tip to a curvature of only 3 1/m: it cannot leave the "
+                   "outer wall of the bend before the first bifurcation and every try for the lower outlets slides "
+                   "into the upper branch (bending bound). With E/16 the curvature is 48 1/m and the navigator "
+                   "reaches all three outlets (the lower ones on the pulsed and far-side tries); its peak wall "
+                   "forces (up to 18 N, above 5 N for 2.4 s of the 87 s in the logged samples) come from the rod "
+                   "pushed against a carina apex or at the insertion end before a stall is detected.",
     "validation2": "Trajectory against trajectory as in the paper's Fig. 7(e-f); the experiment's trajectory is not "
                    "public, so the planned square wave stands in for it: the figure is the simulated capsule's "
-                   "distance from that path, not a sim-vs-experiment error.",
-    "case1": "The true tube (E 100 MPa) is 16 times stiffer than the reference simulator's effective one, so with "
-             "the paper's fields the magnet bends it less and the walls decide; the E/16 variant is the paper's "
-             "physics.",
+                   "distance from that path, not a sim-vs-experiment error. The planned path turns its heading "
+                   "at once at each corner while the capsule yaws in place for a few seconds (a lag an experiment "
+                   "shares), so the orientation RMS is also given from 3 s after each corner on.",
+    "case1": "The true tube (E 100 MPa) is 16 times stiffer than the reference simulator's effective one: with the "
+             "paper's fields the navigator reaches no target in any design, every try sliding into the wrong "
+             "branch with the field at 90 deg to the tip (bending bound; max bending 39-40 deg, the walls' "
+             "doing). With E/16, the paper's physics, the ranking is the paper's: basic target 1, design 1 "
+             "targets 1-3, design 2 all four. Our max bending is the tip's angle from the entry axis over the "
+             "whole run, the walls' guidance included (in the retries too), so it exceeds the paper's free "
+             "bending figure for the basic case.",
     "case2": "The eight-coil layout's cored coils that fit give a few mT at the vessel, short of the 33 mT the true "
-             "tube needs; the reference variant uses its air-core dipole coils without current limits and E/16.",
-    "case3": "Use case III has no stiffness difference; one variant only.",
+             "tube needs. The reference variant (its air-core dipole coils without current limits, E/16) follows "
+             "the centerline closely until the tip passes the arch's apex (bending about 180 deg), where the "
+             "soft tube snaps about 20 mm off the centerline and touches the wall: the figure before the first "
+             "wall contact is given beside the whole run's. The true-stiffness rows are the layouts as specified "
+             "(three coils: rank 3, so orientation only and no lateral position control, docs/tracking_systems.md; "
+             "six coils: within the paper's figure; eight cored coils: short of field). Two single runs of the "
+             "reference variant on 2026-12-22, not adopted: the scene file's friction 0.004 instead of the "
+             "paper's Table 0.01 gave 8.70 mm RMS, first wall contact at 3.43 s (friction is not the cause); "
+             "the heading PID gains divided by 16 (the loop gain of the true tube's tuning) gave 6.55 mm RMS, "
+             "contact at 4.05 s (the gains matter, but they are not a reference-simulator parameter).",
+    "case3": "Use case III has no stiffness difference; one variant only. One arm: the far side of the square lies "
+             "at the edge of the UR5's reach, the elbow straightens and the singularity event fires, as the "
+             "paper's divergence; two arms: our lateral controller (docs/capsules.md) keeps the error below the "
+             "paper's figure.",
 }
 
 
@@ -284,7 +370,9 @@ def write_doc(rows, path: Path, machine: str):
     lines = [
         "# The paper's cases side by side (issue 17)",
         "",
-        "Written by `python benchmarks/paper_cases.py --write-doc` (do not edit the table by hand). Each row: the",
+        "Written by `python benchmarks/paper_cases.py --write-doc` (do not edit the table by hand; the runs can",
+        "be made a group at a time, `--cases case1_ validation1/`, and collected with `--no-run --write-doc`,",
+        "which reads each results folder under `runs/paper_cases`). Each row: the",
         "paper's figure in its units and measure, our figure, and the variant (`true`: the specified tube and",
         "coils; `reference`: the reference simulator's effective parameters, `*_reference_stiffness`).",
         "Teleoperated cases are driven by the navigator (`rod_control.input: navigator`, models/navigation.py):",
@@ -292,10 +380,14 @@ def write_doc(rows, path: Path, machine: str):
         "(`bending bound`: the commanded field was at 90 deg to the tip, the torque at its maximum, and the tip",
         "still more than 15 deg off its aim; `field authority`: the field at the tip below 80 % of the",
         "commanded one; `wall`: a stall or a slide into the wrong branch with the field able to turn the tip).",
-        "Navigator runs are long (120 s simulated) and the navigator is usually done well before: those marked",
-        "\"stopped at N s, the navigator done\" were interrupted (SIGINT; the runner keeps the results) once",
-        "the navigator had finished every target. A row \"not run in this session\" was not run for want of",
-        "CPU time on the shared machine; where earlier figures exist they are shown, labelled with their source.",
+        "Its four tries per target: `follow`, `early_steer_slow`, `pulsed`, `pulsed_far_side` (aiming on the",
+        "carina's far side, away from the sibling branch), each after retracting behind the carina.",
+        "Navigator runs are long (120 s or 240 s simulated) and the navigator is usually done well before: those",
+        "marked \"stopped at N s, the navigator done\" were interrupted (SIGINT; the runner keeps the results) once",
+        "the navigator had finished every target (its command held at zero speed for 3 s). The source column",
+        "gives each run's simulated time, process CPU time (build and run, one core, the machine shared with",
+        "other jobs) and RTFcpu (simulated over CPU time). A row \"not run in this session\" was not run for want",
+        "of CPU time on the shared machine; where earlier figures exist they are shown, labelled with their source.",
         "",
         f"Machine: {machine}.",
         "",
@@ -305,6 +397,10 @@ def write_doc(rows, path: Path, machine: str):
     for case, text, note, met in rows:
         lines.append(f"| {case.paper_case} | {case.variant} | {case.paper} | {case.goal or '-'} | {text} | {met} | "
                      f"`{case.scenario}` ({note}) |")
+    lines += ["", "## Goals of issue 17", ""]
+    for case, text, note, met in rows:
+        if case.goal:
+            lines.append(f"- {case.paper_case}, {case.variant}: {case.goal}: **{met}**")
     lines += ["", "## Why the figures differ", ""]
     for k, v in EXPLAIN.items():
         lines.append(f"- **{k}**: {v}")
@@ -318,9 +414,9 @@ VARIANTS_TEXT = """## Variants: each difference from the true-stiffness scenario
 |---|---|---|---|---|
 | case1_bronchoscopy_{basic,design1,design2}_reference_stiffness | `robots[0].youngs_modulus` | 100 MPa | 6.25 MPa (E/16) | reference_implementation_notes.md, Pitfalls: its catheter bending stiffness is 1/16 of the specified tube's (a radius halved twice) |
 | same | `rod_control.input` | replay of the scripted operator | navigator | issue 17, Required 1 (the paper's operator is a human with a haptic device) |
-| same | `simulation.duration` | 24 s | 120 s | four targets with up to three tries each |
+| same | `simulation.duration` | 24 s | 120 s | four targets with up to four tries each |
 | validation1_phantom_reference_stiffness | `robots[0].youngs_modulus` | 120 MPa (paper Table I) | 7.5 MPa (E/16) | as above |
-| same | `rod_control.input`, duration | replay, 40 s | navigator, 120 s | three outlets with retries |
+| same | `rod_control.input`, duration, `max_insertion` | replay, 40 s, 0.11 m | navigator, 240 s, 0.12 m | three outlets with up to four tries each; the farthest target is 107 mm of centerline in and the rod runs about 6 mm longer in the bends (0.11 m stopped the navigator 3.4 mm short); the true-stiffness navigator row uses the same three settings (`--cases validation1/true` overrides them), so the two rows differ in E only |
 | case2_aortic_eight_coils_reference_stiffness | `robots[0].youngs_modulus` | 160 MPa (reference scene) | 10 MPa (E/16) | as above |
 | same | coils | cored, 30 mm winding radius, 850 turns, 35 A, loop model | air core, 0.05 m radius, 100 turns, point dipole, 1e5 A limit | reference_implementation_notes.md: scene parameters (radius, turns, centres, axes) and Pitfalls (air-core point dipoles, unconstrained pseudo-inverse asking ~50 kA) |
 
@@ -348,7 +444,10 @@ def goal_met(case: Case, m: dict | None) -> str:
     if case.key.startswith("case2_eight"):
         lat = r.get("lateral_error_rms_m")
         ok = lat is not None and lat <= 2.21e-3 and not r.get("collision_count")
-        return "yes" if ok else (f"no ({1e3 * lat:.2f} mm)" if lat is not None else "no")
+        if ok or lat is None:
+            return "yes" if ok else "no"
+        n = r.get("collision_count") or 0
+        return f"no ({1e3 * lat:.2f} mm RMS" + (f", {n} wall contacts)" if n else ")")
     return "-"
 
 
@@ -375,7 +474,7 @@ def main(argv=None) -> int:
                     f"simulation.duration={args.duration:g}"]
             m, note, cpu = run_case(case, runs, args.reuse)
         elif (out / "metrics.json").is_file() and (args.reuse or args.no_run):
-            m, note = json.loads((out / "metrics.json").read_text()), f"reused {out.name}"
+            m, note, cpu = json.loads((out / "metrics.json").read_text()), f"reused {out.name}", _recorded_cpu(out)
         if m is None:
             text = "not run in this session" + (f"; documented before: {DOCUMENTED[case.key]}"
                                                 if case.key in DOCUMENTED else "")
@@ -385,9 +484,11 @@ def main(argv=None) -> int:
             except Exception as exc:  # a figure problem never hides the others
                 text = f"could not compute figures: {exc}"
             if m.get("sim_time_s") is not None:
-                note += f", {m['sim_time_s']:.0f} s simulated"
+                note += f", {m['sim_time_s']:.3g} s simulated"
             if math.isfinite(cpu):
                 note += f", {cpu:.0f} s CPU"
+                if m.get("sim_time_s"):
+                    note += f", RTFcpu {m['sim_time_s'] / cpu:.2f}"
         met = goal_met(case, m)
         rows.append((case, text, note, met))
         print(f"{case.key:26s} | paper: {case.paper}\n{'':26s} | ours:  {text}\n{'':26s} | goal met: {met} ({note})",

@@ -1,6 +1,6 @@
 """The same rod problems with magdrake and with PyElastica, side by side in one run (issue 16, goal 4).
 
-Usage: python benchmarks/rod_peers.py [--duration S] [--n 20 60 120] [--loads magnet ...]
+Usage: python benchmarks/rod_peers.py [--duration S] [--n 20 60 120] [--pe-n 20 60] [--loads magnet ...]
                                       [--md-time-step S] [--no-pyelastica]
 
 The rod: a soft cantilever, L = 120 mm, solid, r = 0.6 mm, E = 3 MPa, rho = 1100 kg/m^3, clamped
@@ -342,7 +342,9 @@ def growth_exponent(rows):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=5.0, help="simulated seconds per run (settles the rod)")
-    ap.add_argument("--n", type=int, nargs="+", default=[20, 60, 120], help="numbers of elements")
+    ap.add_argument("--n", type=int, nargs="+", default=[20, 60, 120], help="numbers of elements (magdrake)")
+    ap.add_argument("--pe-n", type=int, nargs="+", default=[20, 60],
+                    help="numbers of elements (PyElastica; its step shrinks with the element length)")
     ap.add_argument("--loads", nargs="+", default=list(LOADS), choices=LOADS)
     ap.add_argument("--md-time-step", type=float, default=1e-3, help="magdrake plant step, s")
     ap.add_argument("--no-pyelastica", action="store_true")
@@ -352,8 +354,9 @@ def main(argv=None) -> int:
           f"EI {rod.EI:.4g} N m^2, w1 {rod.w1:.3f} rad/s, q L^3/EI {rod.mu * GRAVITY * rod.L**3 / rod.EI:.1f}; "
           f"{args.duration:g} s simulated per run")
     if not args.no_pyelastica:
-        import elastica
-        print(f"PyElastica {elastica.version.VERSION if hasattr(elastica.version, 'VERSION') else ''}".strip())
+        from importlib.metadata import version
+
+        print(f"PyElastica {version('pyelastica')}, numba {version('numba')}")
         warm_up_pyelastica(rod)
     results = {}
     print(f"{'load':10s} {'code':10s} {'N':>4s} {'dt s':>8s} {'dt_max s':>8s} {'us/step':>8s} {'RTF':>7s} "
@@ -361,9 +364,9 @@ def main(argv=None) -> int:
     for load in args.loads:
         ref = reference_tip(rod, load)
         rows = []
-        for N in args.n:
-            runs = [run_magdrake(rod, load, N, args.duration, args.md_time_step)]
-            if not args.no_pyelastica:
+        for N in sorted(set(args.n) | set(args.pe_n)):
+            runs = [run_magdrake(rod, load, N, args.duration, args.md_time_step)] if N in args.n else []
+            if not args.no_pyelastica and N in args.pe_n:
                 runs.append(run_pyelastica(rod, load, N, args.duration))
             for r in runs:
                 r["err"] = float(np.linalg.norm(r["tip"] - ref) / rod.L)

@@ -71,8 +71,8 @@ stiffness used for the wall tiles is the secant F / d0 at a reference force (10 
 """
 from __future__ import annotations
 
+import logging
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +92,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, DiscreteContactApproximation
 
 from ..models.anatomy.lumen_geometry import LumenGeometry
+
+_BUILD_LOG = logging.getLogger("magdrake.build")
 
 __all__ = [
     "METHODS",
@@ -330,8 +332,10 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
         if body is not None:
             raise ValueError("method 'wall_boxes' builds its tiles in world: it needs a fixed anatomy")
         if plant.get_discrete_contact_approximation() == DiscreteContactApproximation.kSap:
-            warnings.warn("wall_boxes point contact chatters with the 'sap' discrete contact approximation "
-                          "(sliding contacts lift off by mu |v_t| dt per step); use 'lagged'", stacklevel=2)
+            # A note, not a warning: 'lagged' removes SAP's sliding lift-off chatter on short pushes,
+            # but over the whole validation I run it was far worse (docs/contact.md).
+            _BUILD_LOG.info("wall_boxes with 'sap': sliding contacts lift off by mu |v_t| dt per step "
+                            "(chatter); 'lagged' avoids that but is not better everywhere (docs/contact.md)")
         if m.point_stiffness is not None:
             k = m.point_stiffness
         else:

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .anatomy.tet_mesh import vtk_text  # re-exported: the FEM tissue is given to Drake as VTK text
+
 __all__ = ["box_tet_mesh", "structured_tets", "wall_patch_mesh", "box_cells_for_count", "graded_coordinates", "select_patch", "refine_tets",
            "refine_to_count", "tet_volumes", "orient_tets", "surface_faces", "boundary_vertices", "vtk_text",
            "max_edge_length"]
@@ -271,15 +273,3 @@ def refine_to_count(v: np.ndarray, t: np.ndarray, target: int, *, max_levels: in
 def max_edge_length(v: np.ndarray, t: np.ndarray) -> float:
     e = np.concatenate([t[:, [i, j]] for i in range(4) for j in range(i + 1, 4)])
     return float(np.max(np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)))
-
-
-def vtk_text(v: np.ndarray, t: np.ndarray) -> str:
-    """Legacy VTK unstructured grid text of tets (what Drake's Mesh reads as a volume)."""
-    lines = ["# vtk DataFile Version 3.0", "magdrake fem mesh", "ASCII", "DATASET UNSTRUCTURED_GRID",
-             f"POINTS {len(v)} double"]
-    lines += [f"{x:.17g} {y:.17g} {z:.17g}" for x, y, z in v]
-    lines.append(f"CELLS {len(t)} {5 * len(t)}")
-    lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in t]
-    lines.append(f"CELL_TYPES {len(t)}")
-    lines += ["10"] * len(t)
-    return "\n".join(lines) + "\n"

@@ -92,6 +92,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, DiscreteContactApproximation
 
 from ..models.anatomy.lumen_geometry import LumenGeometry
+from ..models.anatomy.tet_mesh import vtk_text
 
 _BUILD_LOG = logging.getLogger("magdrake.build")
 
@@ -236,17 +237,6 @@ def obj_text(v: np.ndarray, f: np.ndarray) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _vtk_text(v: np.ndarray, t: np.ndarray) -> str:
-    out = ["# vtk DataFile Version 3.0", "magdrake tissue", "ASCII", "DATASET UNSTRUCTURED_GRID",
-           f"POINTS {len(v)} double"]
-    out += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
-    out.append(f"CELLS {len(t)} {5 * len(t)}")
-    out += [f"4 {a} {b} {c} {d}" for a, b, c, d in t]
-    out.append(f"CELL_TYPES {len(t)}")
-    out += ["10"] * len(t)
-    return "\n".join(out) + "\n"
-
-
 def material_proximity_properties(m: ContactMaterial, dt: float, *,
                                   stiffness: float | None = None) -> ProximityProperties:
     """Proximity properties of material ``m`` (friction, dissipation, relaxation time; ``dt`` if unset)."""
@@ -381,7 +371,7 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
         if len(getattr(anatomy, "tets", ())) == 0:
             raise ValueError(f"method 'hydroelastic_tissue' needs the anatomy's tissue volume (tet_vertices/tets); "
                              f"{getattr(anatomy, 'name', 'anatomy')!r} has none")
-        mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(_vtk_text(anatomy.tet_vertices, anatomy.tets), ".vtk",
+        mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(vtk_text(anatomy.tet_vertices, anatomy.tets, title="magdrake tissue", digits=9), ".vtk",
                                             f"{anatomy.name}_tissue.vtk")))
         Eh = tissue_hydroelastic_modulus(m.tissue_youngs_modulus, m.tissue_poisson_ratio, thickness=h_wall)
         out.hydroelastic_modulus = Eh

@@ -7,7 +7,7 @@ import numpy as np
 
 
 __all__ = ["tet_signed_volumes", "fix_tet_orientation", "tet_boundary_faces", "interior_vertex_mask",
-           "check_soft_volume", "problematic_simplices", "refine_volume_for_soft"]
+           "check_soft_volume", "problematic_simplices", "refine_volume_for_soft", "vtk_text"]
 
 
 def tet_signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -201,3 +201,17 @@ def refine_volume_for_soft(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.n
         else:  # pragma: no cover - the loop provably terminates (each round splits >= 1)
             raise RuntimeError(f"refine_volume_for_soft: {kind} refinement did not terminate")
     return v, t, int(len(v) - n0)
+
+
+def vtk_text(v: np.ndarray, t: np.ndarray, *, title: str = "magdrake tets", digits: int = 17) -> str:
+    """Legacy VTK unstructured-grid text of the tets ``t`` (k, 4) on the vertices ``v`` (n, 3), m,
+    with ``digits`` significant digits (17: the floats exactly); what Drake's ``Mesh`` reads as a
+    volume through an ``InMemoryMesh``."""
+    f = f"{{:.{int(digits)}g}}"
+    lines = ["# vtk DataFile Version 3.0", title, "ASCII", "DATASET UNSTRUCTURED_GRID", f"POINTS {len(v)} double"]
+    lines += [f"{f.format(x)} {f.format(y)} {f.format(z)}" for x, y, z in v]
+    lines.append(f"CELLS {len(t)} {5 * len(t)}")
+    lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in t]
+    lines.append(f"CELL_TYPES {len(t)}")
+    lines += ["10"] * len(t)
+    return "\n".join(lines) + "\n"

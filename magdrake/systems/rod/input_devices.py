@@ -77,6 +77,17 @@ class CommandSource(LeafSystem):
     def _after_update(self, context, state) -> None:
         """Hook for subclasses: more state changes of the same update (e.g. events)."""
 
+    def _flush_memory_events(self, context, state, kind: str) -> None:
+        """Move the ``(t, text)`` pairs a step left in ``memory["events"]`` into the event state
+        (as events of ``kind``, when the device declared one: ``self.events``)."""
+        mem = state.get_abstract_state(self._state).get_value().memory
+        if mem["events"]:
+            if getattr(self, "events", False):
+                writer = EventWriter(self, context, state)
+                for t, text in mem["events"]:
+                    writer.add(t, kind, text)
+            mem["events"] = ()
+
     def _next_command(self, context, t: float, memory: dict) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
@@ -188,13 +199,7 @@ class OperatorCommandSource(CommandSource):
         memory["events"] = memory["events"] + ((t, text),)  # added to the event state after the step
 
     def _after_update(self, context, state):
-        mem = state.get_abstract_state(self._state).get_value().memory
-        if mem["events"]:
-            if self.events:
-                writer = EventWriter(self, context, state)
-                for t, text in mem["events"]:
-                    writer.add(t, "operator", text)
-            mem["events"] = ()
+        self._flush_memory_events(context, state, "operator")
 
     def _next_command(self, context, t, mem):
         x = self._tip.Eval(context)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...models.navigation import DEFAULT_STRATEGIES, LumenBranch, Navigator, plan_to_target
-from ..events import EventWriter, declare_event_state
+from ..events import declare_event_state
 from .input_devices import CommandSource
 from .ports import TIP_STATE_SIZE
 
@@ -71,13 +71,7 @@ class NavigatorCommandSource(CommandSource):
         return np.concatenate([[v], d])
 
     def _after_update(self, context, state):
-        mem = state.get_abstract_state(self._state).get_value().memory
-        if mem["events"]:
-            if self.events:
-                writer = EventWriter(self, context, state)
-                for t, text in mem["events"]:
-                    writer.add(t, "navigator", text)
-            mem["events"] = ()
+        self._flush_memory_events(context, state, "navigator")
 
     def report(self, context) -> list:
         """Per-target results held in this system's ``context``."""

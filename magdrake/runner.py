@@ -349,6 +349,13 @@ def _finish(sim, sim_context, scenario, metrics: dict, out_dir: Path, state: dic
         if mon is not None and sim_context is not None:
             for name, c in mon.summary(mon.GetMyContextFromRoot(sim_context), scenario.plant_config.time_step).items():
                 metrics["robots"].setdefault(name, {}).update(c)
+        rods = sim.handles.get("rods")  # rod_control.input 'navigator': its per-target report, from the Context
+        nav = getattr(rods, "source", None)
+        from .systems.rod.navigator import NavigatorCommandSource
+
+        if sim_context is not None and isinstance(nav, NavigatorCommandSource) and rods.targets:
+            metrics["robots"].setdefault(rods.controlled, {})["navigator"] = nav.report(
+                nav.GetMyContextFromRoot(sim_context))
         tm = getattr(sim.handles.get("environment"), "tissue_monitor", None)  # FEM tissue
         if tm is not None and sim_context is not None:
             metrics["tissue"] = tm.summary(tm.GetMyContextFromRoot(sim_context))

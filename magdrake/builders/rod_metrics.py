@@ -73,8 +73,6 @@ def rod_metrics(sim, data: np.ndarray, columns: list[str]) -> dict:
             e["targets_reached"] = reached
             e["n_targets_reached"] = len(reached)
             e["target_radius_m"] = wiring.target_radius
-            if getattr(wiring.source, "last_report", None) is not None:  # rod_control.input 'navigator'
-                e["navigator"] = wiring.source.last_report
         if n == wiring.controlled:
             hd = get([f"{n}.desired_heading_{c}" for c in "xyz"])
             h = get([f"{n}.tip_heading_{c}" for c in "xyz"])

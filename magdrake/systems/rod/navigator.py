@@ -11,9 +11,9 @@ Ports:
   ``magnet_index`` is the tip magnet's (for the field-authority check);
 * output ``command`` (4): insertion speed (m/s) and the field direction (unit, world).
 
-All of its memory (plan index, phase, tries, per-target results) is in the Context. At the end
-of a run the runner calls :meth:`NavigatorCommandSource.finish_run`, which keeps the per-target
-report of that run in ``last_report`` for the metrics (``rods.<robot>.navigator``).
+All of its memory (plan index, phase, tries, per-target results) is in the Context; at the end
+of a run the runner reads the per-target report from it (:meth:`NavigatorCommandSource.report`)
+into the metrics (``rods.<robot>.navigator``).
 """
 from __future__ import annotations
 
@@ -52,7 +52,6 @@ class NavigatorCommandSource(CommandSource):
         self.navigator = Navigator(plans, branches, axis=axis, strategies=DEFAULT_STRATEGIES, **navigator_kw)
         self.magnet_index = magnet_index
         self.events = bool(events)
-        self.last_report: list | None = None
         u0 = np.concatenate([[0.0], self.navigator.axis]) if initial_command is None else initial_command
         super().__init__(period, "velocity", "field", u0, offset=offset,
                          memory=self.navigator.initial_memory())
@@ -76,10 +75,6 @@ class NavigatorCommandSource(CommandSource):
     def report(self, context) -> list:
         """Per-target results held in this system's ``context``."""
         return self.navigator.report(context.get_abstract_state(self._state).get_value().memory)
-
-    def finish_run(self, context) -> None:
-        """End of a run (runner): keep its per-target report in ``last_report``."""
-        self.last_report = self.navigator.report(context.get_abstract_state(self._state).get_value().memory)
 
 
 def make_navigator(period, anatomy, X_WA, target_names, axis, rc, *, home: float, max_insertion: float,

@@ -39,8 +39,10 @@ c = 1 - 2 us, g = 3H + 4wH', e = (2 - 3us)H + 2wcH', h = 7H' + 4wH'':
     R2 = s^(-5/2) (-3e - 6(1-us)H + 8(c/s)(4 - 7us)H' - 8w(1-us)H' + 16 w c^2 H''/s),
     T  = z~ s^(-5/2) (-3e + 6us H - 4w(4 - 9us)H' - 8w^2 c H'').
 
-Evaluation: ``LoopSet`` holds a set of loops validated once and evaluates every loop-point pair
-in one vectorised pass (the six quantities above as one matrix product of their monomials in
+Evaluation: ``LoopSet`` holds a set of loops validated once. ``LoopSet.combine`` evaluates every
+loop-point pair and their weighted sums in one call of the compiled kernel of
+``magdrake.models.loop_kernel`` (numba; the same formulas, with K and E from the AGM). Without
+numba, and as the kernel's test oracle, ``LoopSet.combine_numpy`` does it in one vectorised pass (the six quantities above as one matrix product of their monomials in
 us, zs, 1/s, w, c with a constant coefficient table, ``_TERMS``), then any weighted sums of the
 loops (a coil set's total field at its currents, or its per-ampere columns) by one matrix
 product. The public functions validate their arguments on every call and use the same pass.
@@ -271,7 +273,42 @@ class LoopSet:
     def combine(self, points, S, want_gradient=True):
         """(B (K, N, 3) T, G (K, N, 3, 3) T/m or None) of K weighted loop sums; S (K, L) in A-turns.
 
-        Points are checked (shape (N, 3), finite, not on a wire)."""
+        Points are checked (shape (N, 3), finite, not on a wire). Evaluated by the compiled kernel
+        of ``loop_kernel`` (the same formulas, a few us for a coil set at one point) when numba is
+        available, else by :meth:`combine_numpy`."""
+        kernel = _kernel()
+        if kernel is None:
+            return self.combine_numpy(points, S, want_gradient)
+        x = np.asarray(points, dtype=float)
+        if x.ndim == 1:
+            x = x.reshape(1, -1)
+        if x.ndim != 2 or x.shape[1] != 3:
+            x = _check_points(points)  # raises for the shape
+        W = np.asarray(S, dtype=float)
+        if W.ndim != 2 or W.shape[1] != self.n_loops:
+            raise ValueError(f"LoopSet.combine: weights must have shape (K, {self.n_loops}), got {W.shape}")
+        status, B, G = kernel.combine(self.centers, self.axes, self.radii, np.ascontiguousarray(W),
+                                      np.ascontiguousarray(x), bool(want_gradient))
+        if status != kernel.OK:
+            if status == kernel.NOT_FINITE:
+                _check_points(x)  # raises with the offending rows
+            if status == kernel.OVERFLOW:
+                raise ValueError(_OVERFLOW)
+            flat = np.flatnonzero(self._on_wire_mask(x))
+            on_wire = _OnWire(flat if flat.size else [status])
+            raise ValueError(f"circular-loop field is singular on the wire: {on_wire.where(self, x)}")
+        return B, G
+
+    def _on_wire_mask(self, x):
+        """(L N,) True for the loop-point pairs within the wire tolerance (for the error message)."""
+        r = (x[None] - self.centers[:, None]) / self._a3
+        z = (r @ self._n_col)[..., 0]
+        rho = np.sqrt(np.maximum(np.add.reduce(r * r, axis=-1) - z * z, 0.0))
+        return ((1.0 - rho) ** 2 + z * z).reshape(-1) < _WIRE_TOL**2
+
+    def combine_numpy(self, points, S, want_gradient=True):
+        """:meth:`combine` by the vectorised numpy pass (scipy's elliptic integrals): the
+        fallback without numba and the compiled kernel's test oracle."""
         x = _check_points(points)
         try:
             V, out = self._dimensionless(x)
@@ -300,6 +337,19 @@ class LoopSet:
     def per_loop(self, points, amp_turns):
         """Field (L, N, 3) and gradient (L, N, 3, 3) of each loop at its own A-turns (L,)."""
         return self.combine(points, np.diag(np.asarray(amp_turns, dtype=float).reshape(self.n_loops)))
+
+
+_KERNEL = []
+
+
+def _kernel():
+    """The ``loop_kernel`` module when its compiled kernel is available, else None (imported on
+    first use, so that scenarios without coils do not import numba)."""
+    if not _KERNEL:
+        from . import loop_kernel
+
+        _KERNEL.append(loop_kernel if loop_kernel.KERNEL is not None else None)
+    return _KERNEL[0]
 
 
 class _OnWire(Exception):

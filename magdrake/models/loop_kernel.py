@@ -25,13 +25,12 @@ import math
 
 import numpy as np
 
-__all__ = ["KERNEL", "CACHED", "ON_WIRE", "NOT_FINITE", "OVERFLOW"]
+__all__ = ["KERNEL", "CACHED", "OK", "NOT_FINITE", "OVERFLOW", "ellip_ke", "combine"]
 
 #: Status codes returned by the kernel (>= 0: the flat index l * N + n of a pair on the wire).
 OK = -1
 NOT_FINITE = -2
 OVERFLOW = -3
-ON_WIRE = 0
 
 _W_SERIES = 0.3
 _N_SERIES = 36
@@ -51,6 +50,48 @@ def _series_table(n):
 
 
 _SERIES = _series_table(_N_SERIES)
+
+
+def _jit(fn):
+    """numba.njit with an on-disk cache where one is writable (else in memory); None without numba."""
+    try:
+        from numba import njit
+    except ImportError:  # pragma: no cover - numba is a dependency; numpy path then
+        return None
+    global CACHED
+    try:
+        return njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # numba found no writable cache directory: compile in each process
+        CACHED = False
+        return njit(cache=False, nogil=True)(fn)
+
+
+#: False when numba found no writable cache directory (the kernel is then compiled in memory).
+CACHED = True
+
+
+def _py_ellip_ke(m, pm):
+    """Complete elliptic integrals (K(m), E(m)) for 0 <= m < 1 given m and pm = 1 - m (pass 1 - m
+    computed without cancellation near m = 1), by the AGM (Abramowitz & Stegun 17.6.1-17.6.4):
+    a_0 = 1, b_0 = sqrt(pm), c_0^2 = m; K = pi / (2 a_N), E = K (1 - sum_n 2^(n-1) c_n^2)."""
+    ga = 1.0
+    gb = math.sqrt(pm)
+    acc = 0.5 * m
+    pw = 1.0
+    for _ in range(40):
+        gc = 0.5 * (ga - gb)
+        an = 0.5 * (ga + gb)
+        gb = math.sqrt(ga * gb)
+        ga = an
+        acc += pw * gc * gc
+        pw *= 2.0
+        if gc <= 1e-17 * ga:
+            break
+    Kc = 0.5 * math.pi / ga
+    return Kc, Kc * (1.0 - acc)
+
+
+ellip_ke = _jit(_py_ellip_ke) or _py_ellip_ke
 
 
 def _py_combine(centers, axes, radii, S, x, want_gradient, B, G, series):  # pragma: no cover - compiled
@@ -107,22 +148,7 @@ def _py_combine(centers, axes, radii, S, x, want_gradient, B, G, series):  # pra
                 io = 1.0 / opt
                 m = 2.0 * t * io
                 pm = tc * io  # 1 - m, exact from the geometry
-                # AGM(1, sqrt(1 - m)) with E's sum (c_0^2 = m)
-                ga = 1.0
-                gb = math.sqrt(pm)
-                acc = 0.5 * m
-                pw = 1.0
-                for _ in range(40):
-                    gc = 0.5 * (ga - gb)
-                    an = 0.5 * (ga + gb)
-                    gb = math.sqrt(ga * gb)
-                    ga = an
-                    acc += pw * gc * gc
-                    pw *= 2.0
-                    if gc <= 1e-17 * ga:
-                        break
-                Kc = 0.5 * math.pi / ga
-                Ec = Kc * (1.0 - acc)
+                Kc, Ec = ellip_ke(m, pm)
                 it = 1.0 / t
                 it2 = it * it
                 sq = math.sqrt(opt)
@@ -183,19 +209,7 @@ def _py_combine(centers, axes, radii, S, x, want_gradient, B, G, series):  # pra
     return OK
 
 
-def _compile():
-    """(compiled kernel or None, True when its machine code is cached on disk)."""
-    try:
-        from numba import njit
-    except ImportError:  # pragma: no cover - numba is a dependency; numpy path then
-        return None, False
-    try:
-        return njit(cache=True, nogil=True)(_py_combine), True
-    except RuntimeError:  # no writable cache directory: compile in memory in each process
-        return njit(cache=False, nogil=True)(_py_combine), False
-
-
-KERNEL, CACHED = _compile()
+KERNEL = _jit(_py_combine)
 
 
 def combine(centers, axes, radii, S, x, want_gradient):

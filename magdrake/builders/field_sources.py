@@ -44,10 +44,25 @@ class CoilSetSource(LinearCurrentSource):
     def current_law(self, u):
         u = np.asarray(u, dtype=float).reshape(self.n_inputs)
         out = u.copy()
-        for j, c in enumerate(self.coils):
-            if isinstance(c, Electromagnet) and c.saturation_current is not None:
-                out[j] = c.effective_current(u[j]) / c.core_gain
+        sat = self._saturating_coils
+        if sat is not None:  # Electromagnet.effective_current(u) / core_gain, for all such coils at once
+            j, gm1_isat, isat, gain = sat
+            i = u[j]
+            out[j] = (i + gm1_isat * np.tanh(i / isat)) / gain
         return out
+
+    @property
+    def _saturating_coils(self):
+        """(indices, (core_gain - 1) I_sat, I_sat, core_gain) of the coils with a saturating core
+        (the factors of ``Electromagnet.effective_current``), gathered once; None if there is none."""
+        if "_sat" not in self.__dict__:
+            coils = [(j, c) for j, c in enumerate(self.coils)
+                     if isinstance(c, Electromagnet) and c.saturation_current is not None]
+            self.__dict__["_sat"] = None if not coils else (
+                np.array([j for j, _ in coils]),
+                np.array([(c.core_gain - 1.0) * c.saturation_current for _, c in coils]),
+                np.array([c.saturation_current for _, c in coils]), np.array([c.core_gain for _, c in coils]))
+        return self.__dict__["_sat"]
 
     @property
     def saturating(self) -> bool:

@@ -122,6 +122,15 @@ class LinearCurrentSource(FieldSource):
         g = Gu.reshape(-1, 9)[:, [0, 1, 2, 4, 5]]
         return np.concatenate((Bu, g), axis=1).T
 
+    def loop_plan(self):
+        """(LoopSet, A-turns per ampere (L,), input index (L,), current law or None) when every
+        input is a coil made of exact loops, else None: what a caller needs to evaluate
+        :meth:`field_and_gradient` itself (``MagneticWrench``'s per-step float path)."""
+        loops = self._loop_set()
+        if loops is None:
+            return None
+        return loops[0], loops[1], loops[2], getattr(self, "current_law", None)
+
     def field_and_gradient(self, points, u=None):
         """Total field (N, 3) and gradient (N, 3, 3) for command ``u``: the same quantity as
         :meth:`evaluate` (B = sum_j c_j(u_j) b_j, eq. 9, with the source's ``current_law`` c_j

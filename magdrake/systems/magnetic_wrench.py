@@ -95,6 +95,18 @@ SCALAR_MAGNETS = 4
 SCALAR_PAIRS = 16
 
 
+def _coil_plan(src):
+    """(LoopSet, A-turns per ampere, input index, current law, loop_kernel module) of stationary
+    coils made of loops when the compiled loop kernel is available, else None."""
+    plan = src.loop_plan() if isinstance(src, LinearCurrentSource) else None
+    if plan is None:
+        return None
+    from ..models.loop import _kernel
+
+    kernel = _kernel()
+    return None if kernel is None else (*plan, kernel)
+
+
 def _is_identity(X_BS: RigidTransform) -> bool:
     return bool(np.array_equal(X_BS.GetAsMatrix34(), np.eye(3, 4)))
 
@@ -124,6 +136,24 @@ def applied_force(body_index, p_BoBq_B, torque, force) -> ExternallyAppliedSpati
     F.body_index = body_index
     F.p_BoBq_B = p_BoBq_B
     F.F_Bq_W = SpatialForce(torque, force)
+    return F
+
+
+def force_template(body_index, p_BoBq_B) -> ExternallyAppliedSpatialForce:
+    """An ``ExternallyAppliedSpatialForce`` on ``body_index`` at ``p_BoBq_B`` (zero wrench), made
+    once per application point; :func:`applied_from` copies it per evaluation."""
+    F = ExternallyAppliedSpatialForce()
+    F.body_index = body_index
+    F.p_BoBq_B = np.asarray(p_BoBq_B, dtype=float)
+    return F
+
+
+def applied_from(template, wrench) -> ExternallyAppliedSpatialForce:
+    """A new force: a copy of ``template`` (a :func:`force_template`) with the world-frame wrench
+    ``wrench`` = [torque (N*m); force (N)] (6 floats). The template is not changed (an output
+    calc never changes the system); copying it is cheaper than setting the body and point."""
+    F = template.__copy__()
+    F.F_Bq_W = SpatialForce(np.array(wrench, dtype=float))
     return F
 
 
@@ -159,6 +189,8 @@ class MagneticWrench(LeafSystem):
         for i, sb in enumerate(self._sources):
             if sb.body_index is not None and M:
                 self._reactions.append((i, (sb.body_index, sb.X_BS.translation())))
+        self._templates = [force_template(b, pt) for b, pt in self._force_points]
+        self._templates += [force_template(b, pt) for _, (b, pt) in self._reactions]
         self._scalar = self._scalar_plan() if 0 < M <= SCALAR_MAGNETS and self._sources \
             and M * len(self._dipoles) <= SCALAR_PAIRS else None
         self._result = self.DeclareCacheEntry(
@@ -220,8 +252,8 @@ class MagneticWrench(LeafSystem):
             src = sb.source
             dip = type(src) is DipoleSource
             if X_BS is None:
-                plan.append((sb, dip, src.moment_S.tolist() if dip else None, src.position.tolist() if dip else None,
-                             None, None))
+                plan.append((sb, dip, src.moment_S.tolist() if dip else None,
+                             src.position.tolist() if dip else _coil_plan(src), None, None))
                 continue
             plan.append((sb, dip, src.moment_S.tolist() if dip else None, None, j,
                          None if _is_identity(sb.X_BS) else X_BS.tolist()))
@@ -261,7 +293,14 @@ class MagneticWrench(LeafSystem):
                     points = np.array(P, dtype=float)
                 src = sb.source
                 u = commands[src.name] if src.n_inputs > 0 else None
-                if isinstance(src, LinearCurrentSource) and rows is None:
+                if pos is not None:  # stationary coils made of loops: the compiled kernel directly
+                    ls, weights, index, law, kernel = pos
+                    ueff = np.zeros(src.n_inputs) if u is None else (law(u) if law is not None else u)
+                    status, b, g = kernel.combine(ls.centers, ls.axes, ls.radii, (weights * ueff[index])[None],
+                                                  points, True)
+                    if status != kernel.OK:  # the checked path raises the error
+                        b, g = src.field_and_gradient(points, u)
+                elif isinstance(src, LinearCurrentSource) and rows is None:
                     b, g = src.field_and_gradient(points, u)
                 else:
                     R_WS = None if rows is None else np.array([r[:3] for r in rows], dtype=float)
@@ -378,9 +417,9 @@ class MagneticWrench(LeafSystem):
     def _calc_spatial_forces(self, context, output):
         r = self._result.Eval(context)
         if isinstance(r, _Scalar):
-            out = [applied_force(b, pt, np.array(t), np.array(f)) for (b, pt), t, f in zip(self._force_points, r.tau, r.f)]
-            out += [applied_force(b, pt, np.array(w[:3]), np.array(w[3:]))
-                    for (_, (b, pt)), w in zip(self._reactions, r.reactions)]
+            T = self._templates
+            out = [applied_from(T[k], t + f) for k, (t, f) in enumerate(zip(r.tau, r.f))]
+            out += [applied_from(T[len(r.f) + k], w) for k, w in enumerate(r.reactions)]
             output.set_value(out)
             return
         tau, f = r["tau"], r["f"]

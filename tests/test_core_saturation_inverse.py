@@ -147,3 +147,24 @@ def test_inverted_currents_deliver_the_small_signal_field(saturating_source):
     B_raw, _ = src.evaluate(pts, u_eq)
     bg0 = src.per_unit_actuation(pts[0]) @ u_eq
     assert np.linalg.norm(B_raw[0] - bg0[:3]) > 5e-2 * np.linalg.norm(bg0[:3])
+
+
+def test_current_law_is_the_tanh_law_per_coil(saturating_source, air_source):
+    """The vectorised current law: per coil I_eff(I) / g with the law written out here for the
+    saturating cores, the identity for the others (mixed in one source)."""
+    rng = np.random.default_rng(7)
+    for src in (saturating_source, air_source):
+        for _ in range(5):
+            u = rng.uniform(-3, 3, src.n_inputs) * np.max(src.limits)
+            ref = np.array([_tanh_law(x, c.core_gain, c.saturation_current) / c.core_gain
+                            if c.saturation_current is not None else x for c, x in zip(src.coils, u)])
+            np.testing.assert_allclose(src.current_law(u), ref, rtol=1e-15, atol=0)
+    coils = list(saturating_source.coils)
+    some_linear = type(saturating_source)("mixed", coils[:2] + [dataclasses.replace(coils[2], saturation_current=None)],
+                                          saturating_source.limits[:3], ["a", "b", "c"])
+    u = np.array([30.0, -7.0, 25.0])
+    c0, c1 = coils[0], coils[1]
+    np.testing.assert_allclose(some_linear.current_law(u),
+                               [_tanh_law(30.0, c0.core_gain, c0.saturation_current) / c0.core_gain,
+                                _tanh_law(-7.0, c1.core_gain, c1.saturation_current) / c1.core_gain, 25.0],
+                               rtol=1e-15, atol=0)

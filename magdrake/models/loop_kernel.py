@@ -50,6 +50,10 @@ def _series_table(n):
 
 
 _SERIES = _series_table(_N_SERIES)
+# _SERIES_W_MAX[n]: the largest w at which n terms leave a tail below 1e-17 in H, H' and H''
+# (terms of H'' are at most (k + 2)^2 w^k here); near the axis and far away w is tiny and a few
+# terms do. A global array: numba compiles it in as a constant.
+_SERIES_W_MAX = np.array([0.0] + [(1e-17 / (n + 2) ** 2) ** (1.0 / n) for n in range(1, _N_SERIES)])
 
 
 def _jit(fn):
@@ -136,10 +140,13 @@ def _py_combine(centers, axes, radii, S, x, want_gradient, B, G, series):  # pra
             tc = q * v
             w = t * t
             if w <= _W_SERIES:
-                H = series[0, ns - 1]
-                H1 = series[1, ns - 1]
-                H2 = series[2, ns - 1]
-                for k in range(ns - 2, -1, -1):
+                nt = 1  # terms needed at this w (all ns = 36 at the switch)
+                while nt < ns and w > _SERIES_W_MAX[nt]:
+                    nt += 1
+                H = series[0, nt - 1]
+                H1 = series[1, nt - 1]
+                H2 = series[2, nt - 1]
+                for k in range(nt - 2, -1, -1):
                     H = H * w + series[0, k]
                     H1 = H1 * w + series[1, k]
                     H2 = H2 * w + series[2, k]

@@ -66,6 +66,7 @@ __all__ = [
     "loop_moment",
     "loops_field_and_gradient",
     "LoopSet",
+    "compiled_kernel",
 ]
 
 # Relative distance to the wire (in units of the radius) below which a point counts as "on" it.
@@ -276,7 +277,7 @@ class LoopSet:
         Points are checked (shape (N, 3), finite, not on a wire). Evaluated by the compiled kernel
         of ``loop_kernel`` (the same formulas, a few us for a coil set at one point) when numba is
         available, else by :meth:`combine_numpy`."""
-        kernel = _kernel()
+        kernel = compiled_kernel()
         if kernel is None:
             return self.combine_numpy(points, S, want_gradient)
         x = np.asarray(points, dtype=float)
@@ -342,7 +343,7 @@ class LoopSet:
 _KERNEL = []
 
 
-def _kernel():
+def compiled_kernel():
     """The ``loop_kernel`` module when its compiled kernel is available, else None (imported on
     first use, so that scenarios without coils do not import numba)."""
     if not _KERNEL:

@@ -101,9 +101,9 @@ def _coil_plan(src):
     plan = src.loop_plan() if isinstance(src, LinearCurrentSource) else None
     if plan is None:
         return None
-    from ..models.loop import _kernel
+    from ..models.loop import compiled_kernel
 
-    kernel = _kernel()
+    kernel = compiled_kernel()
     return None if kernel is None else (*plan, kernel)
 
 

@@ -18,21 +18,15 @@ class CoilSetSource(LinearCurrentSource):
     """
 
     def __init__(self, name, coils, limits, input_names):
-        from ..models.loop import loops_field_and_gradient
-
         self.coils = list(coils)
         elements = [getattr(c, "loop_elements", lambda: None)() for c in self.coils]
         if all(e is not None for e in elements):
-            # Every coil is made of exact loops: evaluate all loops in one vectorised call.
-            counts = [len(e[3]) for e in elements]
-            loops = [np.concatenate([e[i] for e in elements]) for i in range(4)]
-            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-
+            # Every coil is made of exact loops: all loops in one evaluation, summed per coil
+            # (LoopSet.combine with one row of A-turns per ampere per coil).
             def per_unit(points):
-                B, G = loops_field_and_gradient(*loops, points)  # (L, N, 3), (L, N, 3, 3)
-                Bc = np.add.reduceat(B, starts, axis=0)  # per coil
-                Gc = np.add.reduceat(G, starts, axis=0)
-                return np.moveaxis(Bc, 0, 1), np.moveaxis(Gc, 0, 1)
+                loop_set, _, _, S = self._loop_set()
+                B, G = loop_set.combine(np.asarray(points, dtype=float), S)  # (n, N, 3), (n, N, 3, 3)
+                return np.moveaxis(B, 0, 1), np.moveaxis(G, 0, 1)
         else:
             def per_unit(points):
                 cols = [c.field_and_gradient_per_ampere(points) for c in self.coils]

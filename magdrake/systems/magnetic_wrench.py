@@ -29,7 +29,8 @@ cache entry on the inputs, so the force output and the logged outputs share it; 
 ``SCALAR_MAGNETS`` robot magnets and ``SCALAR_PAIRS`` magnet-dipole pairs (every capsule scenario)
 the poses, dipole fields, forces, torques and reactions are done in plain Python floats
 (``dipole_field_and_gradient_at``: the same formulas and operation order as the array kernels),
-several times cheaper than numpy on a handful of 3-vectors; coil sets keep their array evaluation.
+several times cheaper than numpy on a handful of 3-vectors; stationary coil sets made of loops
+are evaluated by one call of the compiled loop kernel (``models/loop_kernel.py``) at all magnets.
 """
 from __future__ import annotations
 
@@ -139,24 +140,6 @@ def applied_force(body_index, p_BoBq_B, torque, force) -> ExternallyAppliedSpati
     return F
 
 
-def force_template(body_index, p_BoBq_B) -> ExternallyAppliedSpatialForce:
-    """An ``ExternallyAppliedSpatialForce`` on ``body_index`` at ``p_BoBq_B`` (zero wrench), made
-    once per application point; :func:`applied_from` copies it per evaluation."""
-    F = ExternallyAppliedSpatialForce()
-    F.body_index = body_index
-    F.p_BoBq_B = np.asarray(p_BoBq_B, dtype=float)
-    return F
-
-
-def applied_from(template, wrench) -> ExternallyAppliedSpatialForce:
-    """A new force: a copy of ``template`` (a :func:`force_template`) with the world-frame wrench
-    ``wrench`` = [torque (N*m); force (N)] (6 floats). The template is not changed (an output
-    calc never changes the system); copying it is cheaper than setting the body and point."""
-    F = template.__copy__()
-    F.F_Bq_W = SpatialForce(np.array(wrench, dtype=float))
-    return F
-
-
 class MagneticWrench(LeafSystem):
     """See the module docstring.  Per step the work is one pass over the magnets and sources:
     body poses are read once, then either the float path (at most ``SCALAR_MAGNETS`` magnets:
@@ -189,8 +172,6 @@ class MagneticWrench(LeafSystem):
         for i, sb in enumerate(self._sources):
             if sb.body_index is not None and M:
                 self._reactions.append((i, (sb.body_index, sb.X_BS.translation())))
-        self._templates = [force_template(b, pt) for b, pt in self._force_points]
-        self._templates += [force_template(b, pt) for _, (b, pt) in self._reactions]
         self._scalar = self._scalar_plan() if 0 < M <= SCALAR_MAGNETS and self._sources \
             and M * len(self._dipoles) <= SCALAR_PAIRS else None
         self._result = self.DeclareCacheEntry(
@@ -417,9 +398,9 @@ class MagneticWrench(LeafSystem):
     def _calc_spatial_forces(self, context, output):
         r = self._result.Eval(context)
         if isinstance(r, _Scalar):
-            T = self._templates
-            out = [applied_from(T[k], t + f) for k, (t, f) in enumerate(zip(r.tau, r.f))]
-            out += [applied_from(T[len(r.f) + k], w) for k, w in enumerate(r.reactions)]
+            out = [applied_force(b, pt, np.array(t), np.array(f)) for (b, pt), t, f in zip(self._force_points, r.tau, r.f)]
+            out += [applied_force(b, pt, np.array(w[:3]), np.array(w[3:]))
+                    for (_, (b, pt)), w in zip(self._reactions, r.reactions)]
             output.set_value(out)
             return
         tau, f = r["tau"], r["f"]

@@ -34,7 +34,7 @@ from pydrake.multibody.math import SpatialForce, SpatialVelocity
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from .magnetic_wrench import applied_from, force_template
+from .magnetic_wrench import applied_force
 
 
 class CapsuleStateSignals(LeafSystem):
@@ -118,8 +118,7 @@ class FluidForces(LeafSystem):
         self._terms = [(int(h.body.index()), (b * self._up).tolist(), float(h.config.drag_linear),
                         float(h.config.drag_quadratic), float(h.config.angular_drag))
                        for h, b in zip(self._caps, self._b)]
-        # The force objects are copies of one template per capsule (body, origin), made per evaluation.
-        self._templates = [force_template(h.body.index(), np.zeros(3)) for h in self._caps]
+        self._bodies = [h.body.index() for h in self._caps]  # force objects are made per evaluation
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self._vels = self.DeclareAbstractInputPort("body_velocities", AbstractValue.Make([SpatialVelocity()]))
         self.DeclareAbstractOutputPort(
@@ -129,11 +128,11 @@ class FluidForces(LeafSystem):
         # Python floats: one conversion per capsule instead of a handful of 3-vector numpy ops.
         vels = self._vels.Eval(context)
         out = []
-        for template, (i, (b0, b1, b2), c1, c2, cw) in zip(self._templates, self._terms):
+        for body, (i, (b0, b1, b2), c1, c2, cw) in zip(self._bodies, self._terms):
             w0, w1, w2, v0, v1, v2 = vels[i].get_coeffs().tolist()  # [w; v]
             k = c2 * math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-            out.append(applied_from(template, (-cw * w0, -cw * w1, -cw * w2,
-                                               b0 - c1 * v0 - k * v0, b1 - c1 * v1 - k * v1, b2 - c1 * v2 - k * v2)))
+            out.append(applied_force(body, np.zeros(3), np.array([-cw * w0, -cw * w1, -cw * w2]),
+                                     np.array([b0 - c1 * v0 - k * v0, b1 - c1 * v1 - k * v1, b2 - c1 * v2 - k * v2])))
         output.set_value(out)
 
 

@@ -205,3 +205,22 @@ def test_kernel_works_without_a_writable_cache_directory(tmp_path):
     assert cached is False and loop_kernel.CACHED is True
     B, G = LoopSet([[0, 0, 0]], [[0, 0, 1]], [0.1]).combine([[0.02, 0.01, 0.03]], [[1.0]])
     assert b == B.ravel().tolist() and g == G.ravel().tolist()
+
+
+def test_one_compiled_signature_for_every_caller():
+    """``compiled_kernel`` loads the kernel for the argument types that every caller passes
+    (LoopSet copies or converts its inputs), so no evaluation during a run loads or compiles
+    another specialisation (each costs 0.2-2 s)."""
+    from magdrake.models.loop import compiled_kernel
+
+    kernel = compiled_kernel()
+    signatures = list(kernel.KERNEL.signatures)
+    assert len(signatures) >= 1
+    ls = LoopSet([[0.0, 0.0, 0.0]], [[0, 0, 2]], [0.1])  # integer lists
+    ro = np.array([[0.01, 0.02, 0.03], [0.0, 0.0, 0.5]])
+    ro.setflags(write=False)
+    for x, S in (([0.01, 0.0, 0.0], [[1]]), (ro, np.ones((1, 1))), (ro[:, ::-1], np.ones((3, 1))[::2]),
+                 (np.asfortranarray(np.ones((4, 3)) * 0.3), [[2.0]])):
+        ls.combine(x, S)
+        ls.combine(x, S, want_gradient=False)
+    assert list(kernel.KERNEL.signatures) == signatures

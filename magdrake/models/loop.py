@@ -204,6 +204,8 @@ class LoopSet:
         return self
 
     def _setup(self, c, n, a):
+        # own writable C-contiguous float copies (the compiled kernel's argument types)
+        c, n, a = (np.array(v, dtype=float, order="C") for v in (c, n, a))
         self.centers, self.axes, self.radii = c, n, a
         self.n_loops = c.shape[0]
         self._a3 = a[:, None, None]
@@ -288,8 +290,10 @@ class LoopSet:
         W = np.asarray(S, dtype=float)
         if W.ndim != 2 or W.shape[1] != self.n_loops:
             raise ValueError(f"LoopSet.combine: weights must have shape (K, {self.n_loops}), got {W.shape}")
-        status, B, G = kernel.combine(self.centers, self.axes, self.radii, np.ascontiguousarray(W),
-                                      np.ascontiguousarray(x), bool(want_gradient))
+        # writable C-contiguous arrays: the argument types the kernel was compiled for
+        W = W if W.flags.c_contiguous and W.flags.writeable else np.array(W, order="C")
+        x = x if x.flags.c_contiguous and x.flags.writeable else np.array(x, order="C")
+        status, B, G = kernel.combine(self.centers, self.axes, self.radii, W, x, bool(want_gradient))
         if status != kernel.OK:
             if status == kernel.NOT_FINITE:
                 _check_points(x)  # raises with the offending rows
@@ -349,6 +353,8 @@ def compiled_kernel():
     if not _KERNEL:
         from . import loop_kernel
 
+        if loop_kernel.KERNEL is not None:
+            loop_kernel.warm_up()
         _KERNEL.append(loop_kernel if loop_kernel.KERNEL is not None else None)
     return _KERNEL[0]
 

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-__all__ = ["KERNEL", "CACHED", "OK", "NOT_FINITE", "OVERFLOW", "ellip_ke", "combine"]
+__all__ = ["KERNEL", "CACHED", "OK", "NOT_FINITE", "OVERFLOW", "ellip_ke", "combine", "warm_up"]
 
 #: Status codes returned by the kernel (>= 0: the flat index l * N + n of a pair on the wire).
 OK = -1
@@ -227,3 +227,11 @@ def combine(centers, axes, radii, S, x, want_gradient):
     G = np.zeros((K, N, 3, 3)) if want_gradient else np.zeros((1, 1, 3, 3))
     status = KERNEL(centers, axes, radii, S, x, want_gradient, B, G, _SERIES)
     return status, B, (G if want_gradient else None)
+
+
+def warm_up():
+    """Load (or compile) the kernel's machine code now, with the argument types every caller
+    uses (float64 C-contiguous writable arrays), so that the first simulation step does not
+    pay for it: ``loop.compiled_kernel`` calls this on first use, i.e. while a scenario builds."""
+    combine(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.ones(1), np.ones((1, 1)), np.array([[0.5, 0.0, 0.1]]),
+            True)

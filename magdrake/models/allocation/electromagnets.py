@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from ..field_ops import force_matrix, torque_matrix
+from .bvls import bvls, solve_on_active_set, unbounded_solution
 from .targets import BLOCK_DOF, FIELD_REF, GRADIENT_REF, block_weights, parse_mode, positive, vec3
 
 
@@ -40,6 +40,10 @@ class CurrentAllocation:
     weights: np.ndarray  # row weights w (W = diag(w))
     regularization: float
     events: List[str] = field(default_factory=list)
+    # (n,) -1 / 0 / +1: current at its lower bound / free / at its upper bound in the bounded
+    # solve (all 0 when the unbounded optimum was within the limits); pass it back as
+    # ``solve(..., active_set=)`` at the next call to warm-start the bounded solve.
+    active_set: Optional[np.ndarray] = None
 
 
 class ElectromagnetAllocator:
@@ -152,10 +156,16 @@ class ElectromagnetAllocator:
         return block_weights(self.blocks, float(np.linalg.norm(moment)), 1.0, self.field_ref,
                               self.torque_ref, self.force_ref, self.gradient_ref)
 
-    def solve(self, B_bar, moment, target) -> CurrentAllocation:
+    def solve(self, B_bar, moment, target, active_set=None) -> CurrentAllocation:
         """Currents for target y* given the per-ampere actuation matrix B_bar (8, n) at the robot.
 
         B_bar columns are [b_j; g_j] per ampere (eq. 9, g per eq. 7); moment is the robot's m_r (3,).
+        ``active_set``: an optional guess of the bounded solution's active set (the previous
+        call's ``CurrentAllocation.active_set``).  It is used only when the bounded minimiser is
+        unique (W A of full column rank, or lam > 0) and the guess passes the KKT test
+        (:func:`~magdrake.models.allocation.bvls.solve_on_active_set`); otherwise, and always
+        when the minimiser is not unique, BVLS runs from the clipped unbounded solution as
+        ``scipy.optimize.lsq_linear(method="bvls")`` does (:func:`~magdrake.models.allocation.bvls.bvls`).
         """
         Bb = np.asarray(B_bar, dtype=float)
         if Bb.ndim != 2 or Bb.shape[0] != 8 or not np.all(np.isfinite(Bb)):
@@ -196,6 +206,7 @@ class ElectromagnetAllocator:
             inv[:rank] = 1.0 / s[:rank]
             I_u = Vt.T @ (inv * uty)
         tol = 1e-12
+        on_bound = np.zeros(n)
         if np.all(np.abs(I_u) <= lim * (1 + tol)):
             I = np.clip(I_u, -lim, lim)
         else:
@@ -204,8 +215,19 @@ class ElectromagnetAllocator:
                 d = np.concatenate([yw, np.zeros(n)])
             else:
                 C, d = Aw, yw
-            res = lsq_linear(C, d, bounds=(-lim, lim), method="bvls", tol=1e-12, max_iter=max(100, 20 * n))
-            I = np.clip(res.x, -lim, lim)
+            I = None
+            if active_set is not None and (lam > 0 or rank == n) and np.shape(active_set) == (n,):
+                # unique minimiser: a KKT point on the guessed active set is BVLS's answer
+                I = solve_on_active_set(C, d, -lim, lim, active_set, tol=tol)
+                if I is not None:
+                    on_bound = np.asarray(active_set, dtype=float).copy()
+            if I is None:
+                x_lsq = unbounded_solution(C, d)
+                if np.all((x_lsq >= -lim) & (x_lsq <= lim)):  # as lsq_linear: in bounds, no BVLS
+                    I = x_lsq
+                else:
+                    I, on_bound = bvls(C, d, -lim, lim, x_lsq, tol=tol, max_iter=max(100, 20 * n))
+            I = np.clip(I, -lim, lim)
         achieved = A @ I
         r = achieved - y
         rn = float(np.linalg.norm(r))
@@ -234,6 +256,7 @@ class ElectromagnetAllocator:
             saturated_indices=np.flatnonzero(sat).tolist(), rank=rank, n_targets=self.n_targets,
             task_dof=self.task_dof,
             singular_values=s, condition_number=cond, unconstrained_currents=I_u,
-            peak_current_ratio=peak, matrix=A, weights=w, regularization=lam, events=events)
+            peak_current_ratio=peak, matrix=A, weights=w, regularization=lam, events=events,
+            active_set=on_bound)
 
     __call__ = solve

@@ -31,7 +31,8 @@ class CurrentBackend:
         self._invert = bool(getattr(source, "saturating", False))
 
     def initial(self):
-        return {"currents": np.zeros(self.n)}
+        # "active": the last bounded solve's active set, the warm start of the next (Context state)
+        return {"currents": np.zeros(self.n), "active": np.zeros(self.n)}
 
     def declare_outputs(self, system, state_index):
         system.DeclareVectorOutputPort(
@@ -43,7 +44,8 @@ class CurrentBackend:
         # per-ampere [b; g] from one vectorised evaluation (the same matrix as actuation_matrix)
         per_unit = getattr(self.source, "per_unit_actuation", None)
         B_bar = per_unit(p_m) if per_unit is not None else self.source.actuation_matrix(p_m)
-        res = self.allocator.solve(B_bar, m_m, targets)
+        res = self.allocator.solve(B_bar, m_m, targets, active_set=memory.get("active"))
+        memory["active"] = res.active_set
         I = res.currents
         bg = B_bar @ I
         b, g = bg[:3], bg[3:]

@@ -11,6 +11,7 @@ import numpy as np
 
 from ...models.dipole import dipole_field_and_gradient
 from ...models.field_ops import force_matrix
+from .directions import cross3
 
 __all__ = ["CurrentBackend", "ArmBackend"]
 
@@ -59,7 +60,7 @@ class CurrentBackend:
             if res.rank < res.task_dof:
                 events.add(t, "actuation_rank", f"{self.name}: actuation matrix rank {res.rank} < {res.task_dof} "
                            f"independent targets ({self.allocator.mode})", once_key=f"rodrank:{self.name}")
-        return np.array([res.rank, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(np.cross(m_m, b)),
+        return np.array([res.rank, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(cross3(m_m, b)),
                          res.weighted_relative_residual])
 
 
@@ -123,5 +124,5 @@ class ArmBackend:
             bk, Gk = dipole_field_and_gradient(ma, pa, p_m[None])
             b, G = b + bk[0], G + Gk[0]
         f = G.T @ m_m
-        return np.array([res.sigma_min, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(np.cross(m_m, b)),
+        return np.array([res.sigma_min, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(cross3(m_m, b)),
                          res.weighted_error_norm])

@@ -12,18 +12,29 @@ from pydrake.systems.framework import LeafSystem
 from ...models.pid import PID, orientation_error
 from ...models.vectors import unit_vector
 from ..events import EventWriter, declare_event_state
+from .directions import cross3
 from .ports import COMMAND_SIZE, TIP_STATE_SIZE
 
 __all__ = ["RodController"]
 
 
+_SHARED = frozenset((bool, int, float, str, type(None), np.float64, np.int64, np.bool_))
+
+
 def _copy_value(v, memo):
     """A copy of an attribute value: arrays and tuples of arrays copied flat, immutable scalars
     shared, anything else deep-copied."""
+    t = type(v)
+    if t is np.ndarray:
+        return v.copy()
+    if t in _SHARED:
+        return v
     if isinstance(v, np.ndarray):
         return v.copy()
     if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer)):
         return v
+    if t is tuple and all(type(x) is np.ndarray for x in v):
+        return tuple([x.copy() for x in v])
     if isinstance(v, tuple) and all(isinstance(x, np.ndarray) for x in v):
         return tuple(x.copy() for x in v)
     return copy.deepcopy(v, memo)
@@ -122,6 +133,8 @@ class RodController(LeafSystem):
             n = max(int(math.ceil(path.total_length / 5e-4)), 2)
             self._s_grid = np.linspace(0.0, path.total_length, n + 1)
             self._p_grid = path.position_at_arclength(self._s_grid)
+            # the tangents at the same samples, evaluated once (the same values per sample)
+            self._t_grid = path.tangent_at_arclength(self._s_grid)
         kp, ki, kd = gains
         pid = PID(kp, ki, kd, dim=3, derivative_tau=2.0 * self.period, output_limit=max_torque,
                   integral_limit=max_torque / ki if ki > 0 else None)
@@ -162,14 +175,14 @@ class RodController(LeafSystem):
         if nt <= 1e-300:
             return self.bmag * mh
         a = math.asin(min(1.0, nt / (nm * self.bmag)))
-        return self.bmag * (math.cos(a) * mh + math.sin(a) * np.cross(tau / nt, mh))
+        return self.bmag * (math.cos(a) * mh + math.sin(a) * cross3(tau / nt, mh))
 
     def perpendicular_field_for_torque(self, tau, m):
         """b = B_par m^ + (tau x m) / |m|^2: the least field whose torque on m is tau (m x b = tau
         for tau normal to m), plus a fixed component ``parallel_field`` along m that keeps the
         magnet on the stable side (a field anti-parallel to m is an unstable equilibrium)."""
         nm = np.linalg.norm(m)
-        return self.parallel_field * m / nm + np.cross(tau, m) / nm**2
+        return self.parallel_field * m / nm + cross3(tau, m) / nm**2
 
     def uniform_bending_torque(self, p, q, q_min: float = 1e-3, ds: float = 2e-3):
         """Feed-forward tip torque that bends the free length q uniformly by the path's turning
@@ -195,7 +208,7 @@ class RodController(LeafSystem):
         if s1 - s0 <= 0:
             return np.zeros(3)
         t0, t1 = self.path.tangent_at_arclength(np.array([s0, s1]))
-        return self.bending_stiffness * np.cross(tan, (t1 - t0) / (s1 - s0))
+        return self.bending_stiffness * cross3(tan, (t1 - t0) / (s1 - s0))
 
     def statics_wrench(self, q):
         """(F, tau) of the quasi-static feed-forward table at insertion q (linear interpolation,
@@ -214,11 +227,17 @@ class RodController(LeafSystem):
     def closest_path_point(self, p):
         """(point, unit tangent, arc length) of the path sample closest to p."""
         k = int(np.argmin(np.einsum("ij,ij->i", self._p_grid - p, self._p_grid - p)))
-        s = self._s_grid[k]
-        return self._p_grid[k], self.path.tangent_at_arclength(s)[0], s
+        return self._p_grid[k], self._t_grid[k], self._s_grid[k]
 
     def targets_for(self, s: _CtrlState, u, x):
         """Allocation rows for command u and tip state x (updates the PID states in s)."""
+        statics = {}  # the feed-forward table's wrench at this tick's insertion, interpolated once
+
+        def statics_wrench():
+            if not statics:
+                statics["w"] = self.statics_wrench(float(x[6]))
+            return statics["w"]
+
         d = u[1:4]
         nd = np.linalg.norm(d)
         d = d / nd if nd > 1e-12 else s.desired
@@ -239,7 +258,7 @@ class RodController(LeafSystem):
                 aim = unit_vector(d + (e - (e @ tan) * tan) / self.lookahead, "aimed heading", dim=3, tol=1e-12)
             tau = s.pid.update(orientation_error(h, aim), self.period)
             if self.feedforward == "statics":
-                tau = tau + self.statics_wrench(float(x[6]))[1]
+                tau = tau + statics_wrench()[1]
             elif self.bending_stiffness > 0:
                 tau = tau + (self.uniform_bending_torque(x[0:3], float(x[6])) if self.feedforward == "uniform_bending"
                              else self.curvature_torque(x[0:3]))
@@ -266,7 +285,7 @@ class RodController(LeafSystem):
                 s_cmd = min(max(float(x[6]) - self.path_q_ref, 0.0), self.path.total_length)
                 f = f + self.axial_gain * (s_cmd - s_tip) * tan
             if self.feedforward == "statics":
-                f = f + self.statics_wrench(float(x[6]))[0]
+                f = f + statics_wrench()[0]
                 nf = float(np.linalg.norm(f))
                 if nf > self.max_force:  # feed-forward + PID within the force clamp
                     f = f * (self.max_force / nf)

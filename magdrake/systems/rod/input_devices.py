@@ -34,6 +34,9 @@ class _DeviceState:
     command: np.ndarray
     memory: dict = field(default_factory=dict)
 
+    def __deepcopy__(self, memo):  # without the generic dataclass reconstruction (every update)
+        return _DeviceState(self.command.copy(), copy.deepcopy(self.memory, memo) if self.memory else {})
+
 
 class CommandSource(LeafSystem):
     """Base class of input devices: a periodic update produces the command vector (port ``command``).

@@ -18,6 +18,9 @@ class _DriveState:
     q_next: float
     t0: float
 
+    def __deepcopy__(self, memo):  # three immutable numbers: Drake clones this state every update
+        return _DriveState(self.q_prev, self.q_next, self.t0)
+
 
 class InsertionDrive(LeafSystem):
     """Desired state of a rod's PD actuators: insertion ramp from the command, rest shape elsewhere.

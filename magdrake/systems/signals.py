@@ -72,6 +72,8 @@ class CapsuleStateSignals(LeafSystem):
             [[t, *poses[int(h.body.index())].translation()] for h in self._robots]))
 
     def _calc(self, context, output):
+        if not self._robots:  # no capsule (a rod scenario): an empty row, without converting the
+            return            # plant's body poses and velocities (two lists of every body)
         poses = self.get_input_port(0).Eval(context)
         vels = self.get_input_port(1).Eval(context)
         last = context.get_discrete_state(self._last).get_value() if self._mean else None

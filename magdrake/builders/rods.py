@@ -294,9 +294,14 @@ def connect_rods(builder, station, scenario: sc.Scenario, *, out_dir: Path | Non
                                     current_sources=current_sources, arms=arms, events=events,
                                     out_dir=None if out_dir is None else Path(out_dir), meshcat=meshcat,
                                     period=period, dt=dt)
+    if wiring.tip_state is not None:  # the controlled rod's signals from its RodTipState (cached)
+        for sp in specs:
+            sp.tip_port = sp.name == controlled
     signals = builder.AddSystem(rcs.RodSignals(specs, len(magnets)))
     signals.set_name("rod_signals")
     builder.Connect(station.output_port("body_poses"), signals.GetInputPort("body_poses"))
+    if wiring.tip_state is not None:
+        builder.Connect(wiring.tip_state.get_output_port(), signals.GetInputPort(f"tip_state_{controlled}"))
     builder.Connect(station.output_port("magnet_field"), signals.GetInputPort("magnet_field"))
     if controlled is not None:
         builder.Connect(wiring.controller.GetOutputPort("desired_heading"),

@@ -37,3 +37,38 @@ def test_state_copies_are_independent():
     assert e.memory == {} and e.memory is not None
     s = _DriveState(0.1, 0.2, 0.5)
     assert copy.deepcopy(s) == s and copy.deepcopy(s) is not s
+
+
+def test_orientation_error3_is_orientation_error():
+    """The scalar single-pair form against models.pid.orientation_error (the same steps; equal
+    to rounding, bitwise on the machines tried), including near-parallel, antiparallel and
+    invalid input, which it hands to the general function."""
+    import pytest
+
+    from magdrake.models.pid import orientation_error
+    from magdrake.systems.rod.directions import orientation_error3
+
+    rng = np.random.default_rng(2)
+    for k in range(5000):
+        a, b = rng.normal(size=(2, 3)) * 10.0 ** rng.uniform(-3, 3, size=(2, 1))
+        if k % 5 == 0:
+            b = a + rng.normal(size=3) * 10.0 ** rng.uniform(-14, -4) * np.linalg.norm(a)
+        if k % 97 == 0:
+            b = -a
+        e, f = orientation_error(a, b), orientation_error3(a, b)
+        np.testing.assert_allclose(f, e, rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(orientation_error3([1, 0, 0], [0, 1, 0]), [0, 0, np.pi / 2], rtol=1e-15)
+    with pytest.raises(ValueError):
+        orientation_error3([0, 0, 0], [1, 0, 0])
+
+
+def test_angle_deg_single_pair_matches_rows():
+    from magdrake.systems.rod.directions import angle_deg
+
+    rng = np.random.default_rng(4)
+    A, B = rng.normal(size=(2, 500, 3))
+    rows = angle_deg(A, B)
+    one = np.array([angle_deg(a, b)[0] for a, b in zip(A, B)])
+    np.testing.assert_allclose(one, rows, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(angle_deg([1, 0, 0], [0, 1, 0]), [90.0], rtol=1e-15)
+    assert angle_deg(np.array([1.0, 0, 0]), np.array([1.0, 0, 0])).shape == (1,)

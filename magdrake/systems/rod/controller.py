@@ -9,10 +9,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from ...models.pid import PID, orientation_error
+from ...models.pid import PID
 from ...models.vectors import unit_vector
 from ..events import EventWriter, declare_event_state
-from .directions import cross3
+from .directions import cross3, orientation_error3
 from .ports import COMMAND_SIZE, TIP_STATE_SIZE
 
 __all__ = ["RodController"]
@@ -256,7 +256,7 @@ class RodController(LeafSystem):
                 c, tan, _ = self.closest_path_point(x[0:3])
                 e = c - x[0:3]
                 aim = unit_vector(d + (e - (e @ tan) * tan) / self.lookahead, "aimed heading", dim=3, tol=1e-12)
-            tau = s.pid.update(orientation_error(h, aim), self.period)
+            tau = s.pid.update(orientation_error3(h, aim), self.period)
             if self.feedforward == "statics":
                 tau = tau + statics_wrench()[1]
             elif self.bending_stiffness > 0:

@@ -132,12 +132,13 @@ def solve_on_active_set(A, b, lb, ub, on_bound, tol: float = 1e-10):
     it is feasible and KKT-optimal (largest violation below ``tol``, :func:`bvls`'s stopping
     test); else None.  ``on_bound``: (n,) of -1 / 0 / +1."""
     on_bound = np.asarray(on_bound, dtype=float)
-    x = np.where(on_bound < 0, lb, np.where(on_bound > 0, ub, 0.0))
-    free = on_bound == 0
-    if np.any(free):
-        Af = A[:, free]
-        z = lstsq(Af, b - A.dot(x), rcond=None)[0]
-        if np.any(z < lb[free]) or np.any(z > ub[free]):
+    low, high, free = on_bound < 0, on_bound > 0, on_bound == 0
+    x = np.zeros(on_bound.shape)
+    x[low] = lb[low]
+    x[high] = ub[high]
+    if free.any():
+        z = lstsq(A[:, free], b - A.dot(x), rcond=None)[0]
+        if (z < lb[free]).any() or (z > ub[free]).any():
             return None
         x[free] = z
     g = A.T.dot(A.dot(x) - b)

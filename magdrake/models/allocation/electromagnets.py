@@ -3,6 +3,7 @@ least squares ``min ||W (A I - y*)||^2 + lam ||I||^2  s.t. |I_j| <= I_max,j`` (s
 :mod:`magdrake.models.allocation`)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import List, Optional
 
@@ -11,6 +12,11 @@ import numpy as np
 from ..field_ops import force_matrix, torque_matrix
 from .bvls import bvls, solve_on_active_set, unbounded_solution
 from .targets import BLOCK_DOF, FIELD_REF, GRADIENT_REF, block_weights, parse_mode, positive, vec3
+
+
+def _norm(v) -> float:
+    """Euclidean norm of a real 1-D array, computed as ``np.linalg.norm`` does (sqrt(v . v))."""
+    return math.sqrt(float(v.dot(v)))
 
 
 @dataclass
@@ -168,7 +174,7 @@ class ElectromagnetAllocator:
         ``scipy.optimize.lsq_linear(method="bvls")`` does (:func:`~magdrake.models.allocation.bvls.bvls`).
         """
         Bb = np.asarray(B_bar, dtype=float)
-        if Bb.ndim != 2 or Bb.shape[0] != 8 or not np.all(np.isfinite(Bb)):
+        if Bb.ndim != 2 or Bb.shape[0] != 8 or not np.isfinite(Bb).all():
             raise ValueError(f"B_bar must be a finite (8, n) matrix, got shape {Bb.shape}")
         n = Bb.shape[1]
         lim = self.current_limits
@@ -178,9 +184,9 @@ class ElectromagnetAllocator:
             raise ValueError(f"current_limits has {lim.shape[0]} entries but B_bar has {n} columns")
         m = vec3(moment, "moment")
         y = np.asarray(target, dtype=float)
-        if y.shape != (self.n_targets,) or not np.all(np.isfinite(y)):
+        if y.shape != (self.n_targets,) or not np.isfinite(y).all():
             raise ValueError(f"target must be a finite ({self.n_targets},) vector for mode {self.mode!r}, got {y.shape}")
-        if np.linalg.norm(m) == 0 and any(b in ("torque", "force") for b in self.blocks):
+        if not m.any() and any(b in ("torque", "force") for b in self.blocks):
             raise ValueError("moment must be non-zero for torque or force targets")
         A = self.wrench_map(m) @ Bb
         w = self.row_weights(m)
@@ -207,7 +213,7 @@ class ElectromagnetAllocator:
             I_u = Vt.T @ (inv * uty)
         tol = 1e-12
         on_bound = np.zeros(n)
-        if np.all(np.abs(I_u) <= lim * (1 + tol)):
+        if (np.abs(I_u) <= lim * (1 + tol)).all():
             I = np.clip(I_u, -lim, lim)
         else:
             if lam > 0:
@@ -223,25 +229,26 @@ class ElectromagnetAllocator:
                     on_bound = np.asarray(active_set, dtype=float).copy()
             if I is None:
                 x_lsq = unbounded_solution(C, d)
-                if np.all((x_lsq >= -lim) & (x_lsq <= lim)):  # as lsq_linear: in bounds, no BVLS
+                if ((x_lsq >= -lim) & (x_lsq <= lim)).all():  # as lsq_linear: in bounds, no BVLS
                     I = x_lsq
                 else:
                     I, on_bound = bvls(C, d, -lim, lim, x_lsq, tol=tol, max_iter=max(100, 20 * n))
             I = np.clip(I, -lim, lim)
         achieved = A @ I
         r = achieved - y
-        rn = float(np.linalg.norm(r))
-        yn = float(np.linalg.norm(y))
-        wr = float(np.linalg.norm(w * r)) if Q is None else float(np.linalg.norm((w * scale) * (Q @ r)))
-        wy = float(np.linalg.norm(yw))
+        rn = _norm(r)  # = np.linalg.norm (sqrt of the dot product), without its dispatch
+        yn = _norm(y)
+        wr = _norm(w * r) if Q is None else _norm((w * scale) * (Q @ r))
+        wy = _norm(yw)
         rel = rn / yn if yn > 0 else (0.0 if rn == 0 else float("inf"))
         wrel = wr / wy if wy > 0 else (0.0 if wr == 0 else float("inf"))
         feasible = wrel <= self.feasibility_rtol
         sat = np.abs(I) >= lim * (1 - 1e-9)
         peak = float(np.max(np.abs(I_u) / lim)) if n else 0.0
         events = []
-        if np.any(sat):
-            events.append(f"current saturation: coils {np.flatnonzero(sat).tolist()} at their limits "
+        sat_idx = np.flatnonzero(sat).tolist()
+        if sat_idx:
+            events.append(f"current saturation: coils {sat_idx} at their limits "
                           f"(unconstrained solution would need {peak:.3g} x the limit)")
         if rank < self.task_dof:
             events.append(f"rank deficient: rank {rank} < {self.task_dof} independent targets (mode {self.mode})")
@@ -253,7 +260,7 @@ class ElectromagnetAllocator:
             currents=I, mode=self.mode, target=y.copy(), achieved=achieved, residual=r,
             residual_norm=rn, relative_residual=rel, weighted_residual_norm=wr,
             weighted_relative_residual=wrel, feasible=bool(feasible), saturated=sat,
-            saturated_indices=np.flatnonzero(sat).tolist(), rank=rank, n_targets=self.n_targets,
+            saturated_indices=sat_idx, rank=rank, n_targets=self.n_targets,
             task_dof=self.task_dof,
             singular_values=s, condition_number=cond, unconstrained_currents=I_u,
             peak_current_ratio=peak, matrix=A, weights=w, regularization=lam, events=events,

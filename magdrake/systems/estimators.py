@@ -242,6 +242,9 @@ class EstimatorBase(LeafSystem):
 
 
 # ====================================================================================== EKF
+_POSE_IX = np.ix_([0, 1, 2, 6, 7, 8], [0, 1, 2, 6, 7, 8])  # [p, m_hat] rows/columns of the EKF covariance
+
+
 @dataclass(frozen=True)
 class EkfState(ImmutableState):
     x: np.ndarray
@@ -280,8 +283,7 @@ class DipoleEkfEstimator(EstimatorBase):
 
     @staticmethod
     def _outputs(x, P, nis, dof, run=0, stale=0) -> _Out:
-        idx = [0, 1, 2, 6, 7, 8]
-        pose_cov = P[np.ix_(idx, idx)]
+        pose_cov = P[_POSE_IX]
         T = np.zeros((6, 5))
         T[:3, :3] = np.eye(3)
         T[3:, 3:] = tangent_basis(x[6:])

@@ -291,10 +291,16 @@ class _ConstantVelocityEkf:
         if not (np.all(np.isfinite(h)) and np.all(np.isfinite(Jp)) and np.all(np.isfinite(Jo))):
             return self._result(np.inf, k, innovation, rows)
         H = np.zeros((k, self.nx))
-        H[:, 0:3] = Jp[rows]
-        H[:, 6:] = Jo[rows]
-        nu = z[rows] - h[rows]
-        r_var = self._var_rows[rows]
+        if k == nr:  # every row valid (the usual case): the same values without the row selection
+            H[:, 0:3] = Jp
+            H[:, 6:] = Jo
+            nu = z - h
+            r_var = self._var_rows
+        else:
+            H[:, 0:3] = Jp[rows]
+            H[:, 6:] = Jo[rows]
+            nu = z[rows] - h[rows]
+            r_var = self._var_rows[rows]
         # Kalman update in the information (matrix-inversion-lemma) form, exact and O(k N^2):
         #   A = H^T U^-1 H, b = H^T U^-1 nu, M = P (I + A P)^-1,
         #   K = P H^T S^-1 = M H^T U^-1,  nu^T S^-1 nu = nu^T U^-1 nu - b^T M b.

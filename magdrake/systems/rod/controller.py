@@ -293,11 +293,12 @@ class RodController(LeafSystem):
         return d, np.concatenate(rows)
 
     def _update(self, context, state):
-        s = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        # Drake hands the update a copy of the context's state (``state``): change that copy's
+        # value in place instead of deep-copying the context's value once more.
+        s = state.get_mutable_abstract_state(self._state).get_mutable_value()
         u = self._command.Eval(context)
         x = self._tip.Eval(context)
         s.desired, s.targets = self.targets_for(s, u, x)
         t = context.get_time()
         events = EventWriter(self, context, state) if self.events else None
         s.diagnostics = self.backend.solve(s.backend, s.targets, x[7:10], x[10:13], t, self.period, events)
-        state.get_mutable_abstract_state(self._state).set_value(s)

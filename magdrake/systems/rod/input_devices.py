@@ -70,11 +70,12 @@ class CommandSource(LeafSystem):
         output.SetFromVector(context.get_abstract_state(self._state).get_value().command)
 
     def _update(self, context, state):
-        s = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        # ``state`` is Drake's copy of the context's state: its value is changed in place (no
+        # second deep copy of the context's value)
+        s = state.get_mutable_abstract_state(self._state).get_mutable_value()
         t = context.get_time()
         u = np.asarray(self._next_command(context, t, s.memory), float).reshape(COMMAND_SIZE)
         s.command = u
-        state.get_mutable_abstract_state(self._state).set_value(s)
         self._after_update(context, state)
 
     def _after_update(self, context, state) -> None:

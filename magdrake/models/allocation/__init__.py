@@ -1,12 +1,14 @@
 """Inverse actuation: currents or arm joints for a desired field / force / torque (paper III.C).
 
-Two allocators, both pure numpy/scipy and stateless between calls (warm start = current state):
+Two allocators, both pure numpy/scipy and stateless between calls (warm start = current state,
+or, for the coils, the previous call's active set passed back by the caller):
 
 * :class:`ElectromagnetAllocator` -- stationary coils, linear in the currents (eqs. 9, 16-17, 34):
   ``y = A I``, ``A = M(m) B_bar``, solved as the bounded, weighted, optionally regularised least
-  squares  ``min ||W (A I - y*)||^2 + lam ||I||^2  s.t. |I_j| <= I_max,j``  (scipy ``lsq_linear``,
-  BVLS). The reference used an unconstrained pseudo-inverse (eq. 34) and asked for ~50 kA per coil;
-  here the currents respect their limits and saturation, rank and conditioning are reported.
+  squares  ``min ||W (A I - y*)||^2 + lam ||I||^2  s.t. |I_j| <= I_max,j``  (BVLS as scipy's
+  ``lsq_linear`` runs it, :mod:`.bvls`, with a KKT-checked warm start on the last active set).
+  The reference used an unconstrained pseudo-inverse (eq. 34) and asked for ~50 kA per coil; here
+  the currents respect their limits and saturation, rank and conditioning are reported.
 * :class:`PermanentMagnetAllocator` -- permanent magnets carried by arms (eqs. 4-5, 25, 27-30, 33):
   the nonlinear map ``y(q)`` is linearised analytically, ``J = sum_k (dy/dxi_k) J_arm,k`` with the
   magnet pose twist ``xi_k = [dtheta; dp]``, and one damped least-squares step

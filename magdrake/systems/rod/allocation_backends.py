@@ -11,6 +11,7 @@ import numpy as np
 
 from ...models.dipole import dipole_field_and_gradient
 from ...models.field_ops import force_matrix
+from .directions import cross3
 
 __all__ = ["CurrentBackend", "ArmBackend"]
 
@@ -31,7 +32,8 @@ class CurrentBackend:
         self._invert = bool(getattr(source, "saturating", False))
 
     def initial(self):
-        return {"currents": np.zeros(self.n)}
+        # "active": the last bounded solve's active set, the warm start of the next (Context state)
+        return {"currents": np.zeros(self.n), "active": np.zeros(self.n)}
 
     def declare_outputs(self, system, state_index):
         system.DeclareVectorOutputPort(
@@ -43,7 +45,8 @@ class CurrentBackend:
         # per-ampere [b; g] from one vectorised evaluation (the same matrix as actuation_matrix)
         per_unit = getattr(self.source, "per_unit_actuation", None)
         B_bar = per_unit(p_m) if per_unit is not None else self.source.actuation_matrix(p_m)
-        res = self.allocator.solve(B_bar, m_m, targets)
+        res = self.allocator.solve(B_bar, m_m, targets, active_set=memory.get("active"))
+        memory["active"] = res.active_set
         I = res.currents
         bg = B_bar @ I
         b, g = bg[:3], bg[3:]
@@ -57,7 +60,7 @@ class CurrentBackend:
             if res.rank < res.task_dof:
                 events.add(t, "actuation_rank", f"{self.name}: actuation matrix rank {res.rank} < {res.task_dof} "
                            f"independent targets ({self.allocator.mode})", once_key=f"rodrank:{self.name}")
-        return np.array([res.rank, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(np.cross(m_m, b)),
+        return np.array([res.rank, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(cross3(m_m, b)),
                          res.weighted_relative_residual])
 
 
@@ -121,5 +124,5 @@ class ArmBackend:
             bk, Gk = dipole_field_and_gradient(ma, pa, p_m[None])
             b, G = b + bk[0], G + Gk[0]
         f = G.T @ m_m
-        return np.array([res.sigma_min, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(np.cross(m_m, b)),
+        return np.array([res.sigma_min, np.linalg.norm(b), np.linalg.norm(f), np.linalg.norm(cross3(m_m, b)),
                          res.weighted_error_norm])

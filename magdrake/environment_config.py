@@ -81,6 +81,11 @@ class EnvironmentConfig:
     robot_hydroelastic_modulus: float = _f(0.0, "Pa", "robots' compliant modulus against a rigid wall "
                                            "(0: a rod's Young's modulus, 50 MPa for capsules)", min=0.0,
                                            max=1e12, why="up to beyond steel (200 GPa)")
+    compliance: str = _f("tissue", "", "where a soft anatomy's compliance sits: 'tissue' (its tet volume is "
+                         "compliant hydroelastic, the robots rigid) or 'robot' (the rigid wall surface against "
+                         "robots made compliant with the tissue's pressure slope E/h: the same contact force law "
+                         "to first order in penetration / robot radius, a faster step and no volume field to "
+                         "build; docs/contact.md)", choices=["tissue", "robot"])
     sheath: bool = _f(True, "", "keep each catheter straight behind the anatomy's entry point (introducer "
                       "sheath: its joints there are locked)")
     entry: str = _f("", "", "anatomy entry point of the catheters ('' = the one nearest each rod's axis)",
@@ -92,4 +97,9 @@ class EnvironmentConfig:
     def validate(self):
         from .environment_anatomy import check_environment
 
-        return check_environment(self)
+        out = check_environment(self)
+        if self.compliance == "robot" and (self.model != "soft" or self.contact_method not in ("auto", "hydroelastic_tissue")):
+            out.append(f"compliance: 'robot' moves a soft tissue's compliance to the robots; it needs model 'soft' "
+                       f"with contact_method 'auto' or 'hydroelastic_tissue' (got model '{self.model}', "
+                       f"contact_method '{self.contact_method}')")
+        return out

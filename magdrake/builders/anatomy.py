@@ -14,6 +14,12 @@ Contact models (``environment.model`` and ``environment.contact_method``, detail
   (:func:`~magdrake.plant.anatomy_contact.tissue_hydroelastic_modulus`); robots are rigid
   hydroelastic.  Needs a tissue volume with interior vertices (bundled anatomies have one; an
   imported surface needs ``environment.volume``).
+* ``soft`` with ``compliance: robot`` -> ``hydroelastic_robot_side``: the same tissue, its compliance
+  moved to the robots: the rigid wall surface against robots whose compliant modulus
+  E_r = (E_c / h) r gives the tissue's pressure slope
+  (:func:`~magdrake.plant.anatomy_contact.robot_side_hydroelastic_modulus`).  The same force law to
+  first order in penetration / robot radius, a cheaper query and no tissue pressure field to
+  build (docs/contact.md).
 * ``rigid`` -> ``hydroelastic_wall``: the closed wall surface is rigid hydroelastic (non-convex is
   fine), robots compliant (rods: their Young's modulus; capsules: 50 MPa), or ``wall_boxes``:
   point contact with convex tiles built from the exact centerline (bundled tubular anatomies,
@@ -32,7 +38,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..environment_anatomy import (CONTACT_METHODS, SPECIAL, bundled_anatomy_names, bundled_target_names,
-                                  check_environment, contact_method, load_environment_anatomy, resolve_mesh_file)
+                                  check_environment, load_environment_anatomy, resolve_mesh_file)
+from ..environment_anatomy import contact_method as _configured_method
 from ..models.anatomy import tet_mesh
 from ..models.anatomy.data_model import Anatomy
 from .environment_setup import EnvironmentSetup
@@ -42,6 +49,16 @@ from .environment_setup import EnvironmentSetup
 __all__ = ["SPECIAL", "CONTACT_METHODS", "EnvironmentSetup", "resolve_mesh_file", "load_environment_anatomy",
            "check_environment", "contact_method", "add_environment_anatomy", "bundled_anatomy_names",
            "bundled_target_names"]
+
+
+def contact_method(env, anatomy: Anatomy) -> str:
+    """The plant contact method of ``env``: ``environment.contact_method`` resolved by the model
+    (:func:`magdrake.environment_anatomy.contact_method`), with ``compliance: robot`` turning the
+    soft tissue into ``hydroelastic_robot_side`` (rigid wall, robots with the tissue's pressure slope)."""
+    method = _configured_method(env, anatomy)
+    if method == "hydroelastic_tissue" and getattr(env, "compliance", "tissue") == "robot":
+        return "hydroelastic_robot_side"
+    return method
 
 
 def _mass_properties(anat: Anatomy, mass: float):

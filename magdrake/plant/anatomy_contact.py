@@ -27,6 +27,13 @@ figures (benchmarks/catheter_contact.py, docs/contact.md):
     penalty wall force from the centerline distance field and applies it as
     ExternallyAppliedSpatialForce.  Explicit, hence k dt^2 / m-limited: honest only with mass
     scaling (see that module and docs/contact.md).
+``"hydroelastic_robot_side"``
+    The tissue's compliance moved to the robot side: the closed wall surface as a *rigid*
+    hydroelastic mesh, each robot capsule *compliant* with the modulus that gives its pressure
+    field the tissue's pressure slope (:func:`robot_side_hydroelastic_modulus`, below).  The same
+    contact force law as ``"hydroelastic_tissue"`` to first order in depth / robot radius, and no
+    volume pressure field to build at registration (the stomach: 0.7 s instead of 7 s) or to
+    clip against each step.  Robots against each other are then compliant-compliant hydroelastic.
 ``"hydroelastic_wall"``
     The closed wall surface as a *rigid* hydroelastic mesh (non-convex meshes are fine for rigid
     hydroelastic), the robot capsules compliant hydroelastic (modulus = the rod's Young's modulus
@@ -50,6 +57,23 @@ The unconfined modulus applies when the contact width is small compared with h (
 contact of 0.5-1 mm on a 2 mm wall): the column bulges sideways freely.  The confined modulus
 applies to contacts much wider than h; it diverges as nu -> 0.5, which is why it is not the
 default for nearly incompressible tissue.  For the procedural meshes (two tet layers) H = h / 2.
+
+Robot-side compliance (:func:`robot_side_hydroelastic_modulus`)
+---------------------------------------------------------------
+In the tissue model the pressure under a rigid robot surface point at depth d below the tissue
+surface is p = (E_h / H) d = (E_c / h) d (the Winkler layer above).  Drake's compliant capsule
+has p = E_r d' / r, d' the depth inside the capsule and r its radius (0 on the surface, E_r on
+the axis).  Where a rigid wall cuts the compliant capsule, the cut at lateral offset x lies
+d' = r - sqrt(x^2 + (r - delta)^2) ~ delta - x^2 / (2 (r - delta)) inside it, while in the
+tissue model the capsule surface lies d = delta - x^2 / (2 r) below the tissue surface.  So with
+
+    E_r = (E_c / h) r
+
+both give the same pressure over the same contact patch to first order in delta / r: a
+cylinder of length L pressed by delta carries F = (4/3)(E_c / h) L sqrt(2 r) delta^(3/2), a
+sphere F = pi (E_c / h) r delta^2 (tests/test_robot_side_contact.py checks both models against
+these).  The stomach's capsule: E_c / h = 0.1 MPa / 4 mm, r = 6 mm: E_r = 0.15 MPa, delta about
+0.17 mm (delta / r = 3 %).
 
 Introducer sheath: simulating only the part inside the anatomy (:class:`SheathLock`)
 ---------------------------------------------------------------------------------
@@ -104,13 +128,14 @@ __all__ = [
     "add_anatomy_contact",
     "tissue_hydroelastic_modulus",
     "winkler_line_contact_stiffness",
+    "robot_side_hydroelastic_modulus",
     "robot_body_contact_forces",
     "SheathLock",
     "material_proximity_properties",
     "obj_text",
 ]
 
-METHODS = ("hydroelastic_tissue", "wall_boxes", "lumen_force", "hydroelastic_wall")
+METHODS = ("hydroelastic_tissue", "wall_boxes", "lumen_force", "hydroelastic_wall", "hydroelastic_robot_side")
 DEFAULT_METHOD = "hydroelastic_tissue"
 
 
@@ -133,6 +158,18 @@ def tissue_hydroelastic_modulus(youngs_modulus: float, poisson_ratio: float, *, 
         raise ValueError(f"foundation_depth must be positive, got {foundation_depth!r}")
     Ec = E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu)) if confined else E
     return Ec * H / h
+
+
+def robot_side_hydroelastic_modulus(youngs_modulus: float, poisson_ratio: float, *, thickness: float,
+                                    robot_radius: float, confined: bool = False) -> float:
+    """Compliant modulus E_r = (E_c / h) r (Pa) of a robot capsule of radius r against a rigid wall
+    that gives the tissue's pressure slope E_c / h (module docstring, "Robot-side compliance")."""
+    r = float(robot_radius)
+    if not (math.isfinite(r) and r > 0):
+        raise ValueError(f"robot_radius must be positive, got {robot_radius!r}")
+    Ec = tissue_hydroelastic_modulus(youngs_modulus, poisson_ratio, thickness=thickness,
+                                     foundation_depth=thickness, confined=confined)
+    return Ec / float(thickness) * r
 
 
 def winkler_line_contact_stiffness(youngs_modulus: float, poisson_ratio: float, *, thickness: float,
@@ -226,6 +263,7 @@ class AnatomyContact:
     X_WA: RigidTransform = field(default_factory=RigidTransform)
     point_stiffness: float | None = None
     hydroelastic_modulus: float | None = None
+    robot_hydroelastic_moduli: dict = field(default_factory=dict)  # hydroelastic_robot_side: {robot name: E_r}
     force_system: object | None = None  # the LumenContactForce system, once connected
     wall_pieces: object | None = None
 
@@ -347,9 +385,9 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
                 f"anatomy_wall_sphere_{i}", props))
         out.wall_pieces = w
         replace_robot_props(lambda h, i, gid: material_proximity_properties(m, dt, stiffness=2.0 * k))
-    elif method == "hydroelastic_wall":
+    elif method in ("hydroelastic_wall", "hydroelastic_robot_side"):
         if len(getattr(anatomy, "wall_faces", ())) == 0:
-            raise ValueError(f"method 'hydroelastic_wall' needs the anatomy's wall surface mesh (wall_vertices/wall_faces); "
+            raise ValueError(f"method {method!r} needs the anatomy's wall surface mesh (wall_vertices/wall_faces); "
                              f"{getattr(anatomy, 'name', 'anatomy')!r} has none")
         mesh = Mesh(InMemoryMesh(mesh_file=MemoryFile(obj_text(anatomy.wall_vertices, anatomy.wall_faces), ".obj",
                                             f"{anatomy.name}_wall.obj")))
@@ -357,15 +395,21 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
         AddRigidHydroelasticProperties(1.0, props)
         out.geometry_ids.append(plant.RegisterCollisionGeometry(attach, X_BA, mesh, f"{anatomy.name}_wall", props))
 
+        def robot_modulus(h):
+            if method == "hydroelastic_robot_side":  # the tissue's pressure slope (module docstring)
+                E = robot_side_hydroelastic_modulus(m.tissue_youngs_modulus, m.tissue_poisson_ratio,
+                                                    thickness=h_wall, robot_radius=robot_radius(h))
+                out.robot_hydroelastic_moduli[h.name] = E
+                return E
+            if hasattr(h, "params"):
+                return m.rod_hydroelastic_modulus or float(h.params.youngs_modulus)
+            return m.capsule_hydroelastic_modulus
+
         def rod_props(h, i, gid):
             p = material_proximity_properties(m, dt)
-            if hasattr(h, "params"):
-                E = m.rod_hydroelastic_modulus or float(h.params.youngs_modulus)
-            else:
-                E = m.capsule_hydroelastic_modulus
-            AddCompliantHydroelasticProperties(resolution(h), E, p)
+            AddCompliantHydroelasticProperties(resolution(h), robot_modulus(h), p)
             return p
-        out.hydroelastic_modulus = m.rod_hydroelastic_modulus
+        out.hydroelastic_modulus = m.rod_hydroelastic_modulus if method == "hydroelastic_wall" else None
         replace_robot_props(rod_props)
     elif method == "hydroelastic_tissue":
         if len(getattr(anatomy, "tets", ())) == 0:

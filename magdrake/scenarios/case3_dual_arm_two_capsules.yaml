@@ -49,6 +49,7 @@ plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft
+  compliance: robot   # the tissue's pressure slope on the capsule side, rigid wall surface (docs/contact.md, issue 16)
   pose: {position: [0.1375, -0.0805, -0.0477], rpy_deg: [90, 0, 79.35]}
   scale: 1.25
   youngs_modulus: 1.0e5

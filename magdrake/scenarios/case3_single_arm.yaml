@@ -34,7 +34,6 @@ plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft
-  compliance: robot   # the tissue's pressure slope on the capsule side, rigid wall surface (docs/contact.md, issue 16)
   pose: {position: [0.11, -0.0644, -0.037], rpy_deg: [90, 0, 79.35]}
   youngs_modulus: 1.0e5
   poisson_ratio: 0.3

@@ -78,6 +78,17 @@ class _AllocState:
 
     def __post_init__(self):
         self.dq = self.q_cmd - self.q_prev
+        n = len(self.q_prev) // 6
+        # per arm, for the ramp outputs evaluated every plant step: (q_prev, dq) slices and the
+        # [q_d, v_d] at the ramp's end (w = 1: q_prev + 1.0 dq, v_d = 0), the arithmetic of _desired
+        self.arm_q_prev = [self.q_prev[6 * k:6 * k + 6].copy() for k in range(n)]
+        self.arm_dq = [self.dq[6 * k:6 * k + 6].copy() for k in range(n)]
+        self.arm_end = [np.concatenate([qp + 1.0 * d, np.zeros(6)]) for qp, d in zip(self.arm_q_prev, self.arm_dq)]
+
+    def __deepcopy__(self, memo):
+        # Immutable (above): a Context copy (the unrestricted update's output state, Simulator
+        # resets) may share it instead of copying its arrays.
+        return self
 
 
 class PermanentMagnetAllocation(LeafSystem):
@@ -112,13 +123,10 @@ class PermanentMagnetAllocation(LeafSystem):
         """[q_d, v_d] of arm k on the ramp q_prev + w (q_cmd - q_prev), w = (t - t0)/T in [0, 1]."""
         s = context.get_abstract_state(self._state).get_value()
         w = min(max((context.get_time() - s.t0) / self._period, 0.0), 1.0)
-        sl = slice(6 * k, 6 * k + 6)
-        out = np.zeros(12)
-        dq = s.dq[sl]
-        out[:6] = s.q_prev[sl] + w * dq
-        if w < 1.0:
-            out[6:] = dq / self._period
-        return out
+        if w >= 1.0:
+            return s.arm_end[k]
+        dq = s.arm_dq[k]
+        return np.concatenate([s.arm_q_prev[k] + w * dq, dq / self._period])
 
     def _diagnostics(self, context):
         """The stored diagnostics of the last control step; before the first one, those of the

@@ -16,7 +16,6 @@ plant_config: {time_step: 0.002}
 environment:
   anatomy: stomach
   model: soft
-  compliance: robot   # the tissue's pressure slope on the capsule side, rigid wall surface (docs/contact.md, issue 16)
   youngs_modulus: 1.0e5
   poisson_ratio: 0.3
   friction: 0.1

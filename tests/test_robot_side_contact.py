@@ -156,3 +156,35 @@ def test_builder_maps_compliance_to_the_method():
     assert contact_method(env, a) == "hydroelastic_robot_side"
     env2 = load_scenario("case3_dual_arm", []).environment
     assert contact_method(env2, a) == "hydroelastic_tissue"
+
+
+@pytest.mark.parametrize("method", ["hydroelastic_tissue"])
+def test_scene_graph_changes_no_property_at_context_allocation(slab, method):
+    # with_scene_graph_defaults fills in what SceneGraph back-fills when it allocates a Context, so
+    # the allocation re-registers nothing (no second pressure-field computation) and the
+    # properties the contact uses are the ones Drake would have ended with anyway.
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlant(MultibodyPlantConfig(time_step=2e-3), builder)
+    spec = CapsuleSpec("capsule", 0.0086, (6e-7, 6e-7, 6e-7), 2 * R, LENGTH, 0.13)
+    h = add_capsule(plant, spec)
+    h.config = spec
+    contact = add_anatomy_contact(plant, sg, slab, method=method, robots=[h])
+    plant.Finalize()
+    diagram = builder.Build()
+    model = sg.model_inspector()
+    ctx = diagram.CreateDefaultContext()
+    inspector = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx)).inspector()
+    gids = list(contact.geometry_ids) + list(plant.GetCollisionGeometriesForBody(h.body))
+    for g in gids:
+        before, after = model.GetProximityProperties(g), inspector.GetProximityProperties(g)
+        assert str(before) == str(after), g
+        for group in after.GetGroupNames():
+            assert set(before.GetPropertiesInGroup(group)) == set(after.GetPropertiesInGroup(group))
+    # and without the fill Drake would have added the point stiffness (the test can fail)
+    from pydrake.geometry import ProximityProperties
+    bare = ProximityProperties()
+    bare.AddProperty("material", "hunt_crossley_dissipation", 5.0)
+    from magdrake.plant.anatomy_contact import with_scene_graph_defaults
+    filled = with_scene_graph_defaults(ProximityProperties(bare), sg)
+    assert filled.HasProperty("material", "point_contact_stiffness") and not bare.HasProperty(
+        "material", "point_contact_stiffness")

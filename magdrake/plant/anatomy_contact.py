@@ -132,6 +132,7 @@ __all__ = [
     "robot_body_contact_forces",
     "SheathLock",
     "material_proximity_properties",
+    "with_scene_graph_defaults",
     "obj_text",
 ]
 
@@ -285,6 +286,30 @@ def material_proximity_properties(m: ContactMaterial, dt: float, *,
     return props
 
 
+def with_scene_graph_defaults(props: ProximityProperties, scene_graph) -> ProximityProperties:
+    """``props`` with the proximity defaults of ``scene_graph``'s config filled in where unset.
+
+    SceneGraph back-fills these defaults when it allocates its first Context, and any geometry
+    whose properties that changes is re-registered (``RoleAssign.kReplace``), which recomputes a
+    compliant volume's pressure field: 2.0 s CPU for the stomach's 53.7k tets, a second time
+    after ``RegisterCollisionGeometry``.  Filling them in before registration gives the same
+    final properties (so the same contact) without that second computation.
+    """
+    d = scene_graph.get_config().default_proximity_properties
+    for group, name, value in (("hydroelastic", "hydroelastic_modulus", d.hydroelastic_modulus),
+                               ("hydroelastic", "resolution_hint", d.resolution_hint),
+                               ("hydroelastic", "slab_thickness", d.slab_thickness),
+                               ("hydroelastic", "margin", d.margin),
+                               ("material", "hunt_crossley_dissipation", d.hunt_crossley_dissipation),
+                               ("material", "relaxation_time", d.relaxation_time),
+                               ("material", "point_contact_stiffness", d.point_stiffness)):
+        if value is not None and not props.HasProperty(group, name):
+            props.AddProperty(group, name, float(value))
+    if d.static_friction is not None and not props.HasProperty("material", "coulomb_friction"):
+        props.AddProperty("material", "coulomb_friction", CoulombFriction(d.static_friction, d.dynamic_friction))
+    return props
+
+
 def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_METHOD, robots=(),
                         X_WA: RigidTransform | None = None, material: ContactMaterial | None = None,
                         geometry: LumenGeometry | None = None, box_spacing: float = 0.004,
@@ -421,12 +446,13 @@ def add_anatomy_contact(plant, scene_graph, anatomy, *, method: str = DEFAULT_ME
         out.hydroelastic_modulus = Eh
         props = material_proximity_properties(m, dt)
         AddCompliantHydroelasticProperties(1.0, Eh, props)
-        out.geometry_ids.append(plant.RegisterCollisionGeometry(attach, X_BA, mesh, f"{anatomy.name}_tissue", props))
+        out.geometry_ids.append(plant.RegisterCollisionGeometry(attach, X_BA, mesh, f"{anatomy.name}_tissue",
+                                                                with_scene_graph_defaults(props, scene_graph)))
 
         def rod_props(h, i, gid):
             p = material_proximity_properties(m, dt)
             AddRigidHydroelasticProperties(resolution(h), p)
-            return p
+            return with_scene_graph_defaults(p, scene_graph)
         replace_robot_props(rod_props)
     return out
 

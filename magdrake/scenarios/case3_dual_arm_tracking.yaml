@@ -16,8 +16,11 @@
 # The capsule floats in gastric fluid (buoyancy 0.0148 N as in the reference scene, viscous drag).
 # The stomach (issue 5): the bundled procedural stomach (anatomies/stomach_*, ~1.1 L lumen, the
 # distension of magnetically controlled capsule endoscopy, so no extra scale), soft: its 4 mm
-# tissue wall is compliant hydroelastic with E = 0.1 MPa, nu = 0.3 (reference notes), the capsule
-# rigid hydroelastic; friction 0.1 and 1 mm contact distance as in the paper. The patient lies
+# tissue wall has E = 0.1 MPa, nu = 0.3 (reference notes), its compliance on the capsule side
+# (compliance: robot, issue 16: the rigid wall surface against a capsule whose pressure rises with
+# the tissue's slope E/h; same results over the full run as the compliant tissue volume, a faster
+# step and no volume field to build, docs/contact.md); friction 0.1 and 1 mm contact distance as
+# in the paper. The patient lies
 # supine: rpy (90, 0, 79.35) deg turns the stomach's anterior direction (local +y) to world +z, so
 # the arm magnets above pull the capsule against the anterior wall from inside, and lines up the
 # ridge of the anterior wall of the gastric body (local (x, z) = (43, -120) mm, lumen radius 43 mm)

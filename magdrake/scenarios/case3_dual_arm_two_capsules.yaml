@@ -21,8 +21,10 @@
 # 12 cm apart. A 0.045 N preload (0.03 N let capsule_a rock off the wall).
 # The capsules float in gastric fluid (buoyancy 0.0148 N as in the reference scene, viscous drag).
 # The stomach (issue 5): the bundled procedural stomach (anatomies/stomach_*) scaled by 1.25
-# (above), soft: its 4 mm tissue wall (5 mm scaled) is compliant hydroelastic with E = 0.1 MPa,
-# nu = 0.3 (reference notes), the capsules rigid hydroelastic; friction 0.1 and 1 mm contact
+# (above), soft: its 4 mm tissue wall (5 mm scaled) has E = 0.1 MPa, nu = 0.3 (reference notes),
+# its compliance on the capsules' side (compliance: robot, issue 16: the rigid wall surface against
+# capsules whose pressure rises with the tissue's slope E/h; same results over the full run as the
+# compliant tissue volume, no volume field to build, docs/contact.md); friction 0.1 and 1 mm contact
 # distance as in the paper. The patient lies supine: rpy (90, 0, 79.35) deg turns the stomach's
 # anterior direction (local +y) to world +z, so the arm magnets above pull the capsules against
 # the anterior wall from inside, and lines up the ridge of the anterior wall of the gastric body

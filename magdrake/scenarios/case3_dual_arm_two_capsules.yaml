@@ -47,7 +47,7 @@ simulation:
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
-plant_config: {time_step: 0.002}
+plant_config: {time_step: 0.004}
 environment:
   anatomy: stomach
   model: soft

@@ -47,6 +47,9 @@ simulation:
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
+# 4 ms plant step (issue 16; 2 ms before): the capsules move quasi-statically (4 mm/s, 16 um a step
+# against their 0.24 mm resting indentation), the wall contact's period is ~31 ms (8 steps), SAP is
+# implicit and the 50 Hz control is 5 steps; the full 22 s run kept its results (docs/contact.md).
 plant_config: {time_step: 0.004}
 environment:
   anatomy: stomach

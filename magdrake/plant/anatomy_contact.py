@@ -32,8 +32,8 @@ figures (benchmarks/catheter_contact.py, docs/contact.md):
     hydroelastic mesh, each robot capsule *compliant* with the modulus that gives its pressure
     field the tissue's pressure slope (:func:`robot_side_hydroelastic_modulus`, below).  The same
     contact force law as ``"hydroelastic_tissue"`` to first order in depth / robot radius, and no
-    volume pressure field to build at registration (the stomach: 0.7 s instead of 7 s) or to
-    clip against each step.  Robots against each other are then compliant-compliant hydroelastic.
+    volume pressure field to build at registration (the stomach's: 2.2 s CPU) or to clip
+    against each step.  Robots against each other are then compliant-compliant hydroelastic.
 ``"hydroelastic_wall"``
     The closed wall surface as a *rigid* hydroelastic mesh (non-convex meshes are fine for rigid
     hydroelastic), the robot capsules compliant hydroelastic (modulus = the rod's Young's modulus

@@ -31,7 +31,10 @@ simulation:
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
-plant_config: {time_step: 0.002}
+# 2.5 ms plant step (issue 16; 2 ms before; a divisor of the 20 ms control period): the capsule
+# moves quasi-statically (4 mm/s, 10 um a step), the wall contact's period is ~19 ms (8 steps), SAP
+# is implicit; the full 32 s run kept its results (docs/contact.md). 4 ms did not.
+plant_config: {time_step: 0.0025}
 environment:
   anatomy: stomach
   model: soft

@@ -16,8 +16,11 @@
 # The capsule floats in gastric fluid (buoyancy 0.0148 N as in the reference scene, viscous drag).
 # The stomach (issue 5): the bundled procedural stomach (anatomies/stomach_*, ~1.1 L lumen, the
 # distension of magnetically controlled capsule endoscopy, so no extra scale), soft: its 4 mm
-# tissue wall is compliant hydroelastic with E = 0.1 MPa, nu = 0.3 (reference notes), the capsule
-# rigid hydroelastic; friction 0.1 and 1 mm contact distance as in the paper. The patient lies
+# tissue wall has E = 0.1 MPa, nu = 0.3 (reference notes), its compliance on the capsule side
+# (compliance: robot, issue 16: the rigid wall surface against a capsule whose pressure rises with
+# the tissue's slope E/h; same results over the full run as the compliant tissue volume, a faster
+# step and no volume field to build, docs/contact.md); friction 0.1 and 1 mm contact distance as
+# in the paper. The patient lies
 # supine: rpy (90, 0, 79.35) deg turns the stomach's anterior direction (local +y) to world +z, so
 # the arm magnets above pull the capsule against the anterior wall from inside, and lines up the
 # ridge of the anterior wall of the gastric body (local (x, z) = (43, -120) mm, lumen radius 43 mm)
@@ -37,10 +40,14 @@ simulation:
   control_rate: 50.0
   log_rate: 50.0
   workspace_radius: 0.3
-plant_config: {time_step: 0.002}
+# 2.5 ms plant step (issue 16; 2 ms before; a divisor of the 5 ms sensor and 20 ms control periods):
+# the capsule moves quasi-statically (4 mm/s, 10 um a step), the wall contact's period is ~19 ms
+# (8 steps), SAP is implicit; the full 32 s run kept its results (docs/contact.md). 5 ms did not.
+plant_config: {time_step: 0.0025}
 environment:
   anatomy: stomach
   model: soft
+  compliance: robot   # the tissue's pressure slope on the capsule side, rigid wall surface (docs/contact.md, issue 16)
   pose: {position: [0.11, -0.0644, -0.037], rpy_deg: [90, 0, 79.35]}
   youngs_modulus: 1.0e5
   poisson_ratio: 0.3

@@ -97,8 +97,12 @@ def _cmd_check(args) -> int:
             from .plant.anatomy_contact import tissue_hydroelastic_modulus
 
             h = env.wall_thickness or float(a.params.get("wall_thickness") or 0.002)
-            Eh = tissue_hydroelastic_modulus(env.youngs_modulus, env.poisson_ratio, thickness=h)
-            line += f", E {env.youngs_modulus:.3g} Pa -> hydroelastic modulus {Eh:.3g} Pa"
+            if getattr(env, "compliance", "tissue") == "robot":  # rigid wall; the robots get E_c/h * r
+                line += (f", E {env.youngs_modulus:.3g} Pa over {h:.3g} m: robot-side compliance "
+                         f"(pressure slope E_c/h, docs/contact.md)")
+            else:
+                Eh = tissue_hydroelastic_modulus(env.youngs_modulus, env.poisson_ratio, thickness=h)
+                line += f", E {env.youngs_modulus:.3g} Pa -> hydroelastic modulus {Eh:.3g} Pa"
         print(line)
     if env.model == "deformable":  # the FEM patch (docs/deformable.md)
         from .builders.deformable import build_deformable_mesh

@@ -19,7 +19,7 @@ import numpy as np
 
 from .models.anatomy import io as mesh_io
 from .models.anatomy import tet_mesh, volume_io
-from .models.anatomy.anatomy_files import anatomy_mesh_files, bundled_anatomy_dir, read_anatomy, read_anatomy_meshes
+from .models.anatomy.anatomy_files import bundled_anatomy_dir, cached_anatomy_meshes, read_anatomy
 from .models.anatomy.data_model import Anatomy
 from .models.anatomy.params import ANATOMY_NAMES
 from .models.cache import cached_arrays, file_stamp
@@ -92,8 +92,7 @@ def _load_cached(anatomy: str, volume: str, unit: str, scale: float, soft: bool,
         # are unchanged: the same arrays, seconds sooner.
         d = bundled_anatomy_dir()
         t0, st = time.perf_counter(), {}
-        meshes = cached_arrays("anatomy", [anatomy] + [file_stamp(f) for f in anatomy_mesh_files(d, anatomy)],
-                               lambda: read_anatomy_meshes(d, anatomy), stats=st)
+        meshes = cached_anatomy_meshes(d, anatomy, stats=st)
         BUILD_LOG.info("anatomy %s: meshes %s in %.2f s", anatomy, "read from the cache" if st["hit"] else "parsed",
                        time.perf_counter() - t0)
         return _scaled(read_anatomy(d, anatomy, meshes), scale * mesh_io.unit_factor(unit))

@@ -76,18 +76,18 @@ def test_cache_location_defaults(monkeypatch, tmp_path):
 def test_cached_bundled_anatomy_equals_the_parsed_files(tmp_path, monkeypatch):
     """A warm load of a bundled anatomy gives the same arrays as parsing its text files."""
     from magdrake import environment_anatomy as ea
-    from magdrake.models.anatomy.anatomy_files import load_bundled_anatomy
+    from magdrake.models.anatomy.anatomy_files import bundled_anatomy_dir, read_anatomy
     from magdrake.scenario import EnvironmentConfig
 
     monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path))
-    ref = load_bundled_anatomy("vascular_phantom")
+    ref = read_anatomy(bundled_anatomy_dir(), "vascular_phantom")  # the text files parsed, no cache
     for _ in range(2):  # cold, then warm (from the .npz)
         ea._load_cached.cache_clear()
         a = ea.load_environment_anatomy(EnvironmentConfig(anatomy="vascular_phantom"))
         for k in ("wall_vertices", "wall_faces", "lumen_vertices", "lumen_faces", "tet_vertices", "tets"):
             assert np.array_equal(getattr(a, k), getattr(ref, k)), k
         assert [b.points.tolist() for b in a.branches] == [b.points.tolist() for b in ref.branches]
-    assert len(list(tmp_path.glob("anatomy/*.npz"))) == 1
+    assert len(list(tmp_path.glob("anatomy_meshes/*.npz"))) == 1
 
 
 def test_cached_statics_table_equals_the_solve(tmp_path, monkeypatch):

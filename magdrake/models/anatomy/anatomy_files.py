@@ -12,8 +12,8 @@ import numpy as np
 from .data_model import Anatomy, Branch, EntryPoint, Target
 from .params import check_anatomy_name
 
-__all__ = ["write_anatomy", "read_anatomy", "read_anatomy_meshes", "anatomy_mesh_files", "bundled_anatomy_dir",
-           "load_bundled_anatomy"]
+__all__ = ["write_anatomy", "read_anatomy", "read_anatomy_meshes", "cached_anatomy_meshes", "anatomy_mesh_files",
+           "bundled_anatomy_dir", "load_bundled_anatomy"]
 
 _FMT = "%.7f"
 
@@ -158,6 +158,19 @@ def read_anatomy_meshes(directory, name: str) -> dict:
     return dict(wall_v=wv, wall_f=wf, lumen_v=lv, lumen_f=lf, tet_v=tv, tets=tt, centerline=table)
 
 
+def cached_anatomy_meshes(directory, name: str, *, stats: dict | None = None) -> dict:
+    """:func:`read_anatomy_meshes`, or its copy in the per-user start-up cache
+    (:mod:`magdrake.models.cache`) keyed on the mesh files (path, size, mtime) and on this
+    module's code: the same arrays without parsing the text meshes again (0.3-0.6 s each time)."""
+    import sys
+
+    from ..cache import cached_arrays, file_stamp, source_stamp
+
+    files = anatomy_mesh_files(directory, name)
+    return cached_arrays("anatomy_meshes", [name, [file_stamp(f) for f in files], source_stamp(sys.modules[__name__])],
+                         lambda: read_anatomy_meshes(directory, name), stats=stats)
+
+
 def read_anatomy(directory, name: str, meshes: dict | None = None) -> Anatomy:
     """Read an anatomy written by :func:`write_anatomy` from ``directory`` (``meshes``: the
     arrays of :func:`read_anatomy_meshes` when the caller has them already, e.g. cached)."""
@@ -185,5 +198,7 @@ def bundled_anatomy_dir() -> Path:
 
 
 def load_bundled_anatomy(name: str) -> Anatomy:
-    """Read the committed files of anatomy ``name`` from the repository's ``anatomies/``."""
-    return read_anatomy(bundled_anatomy_dir(), check_anatomy_name(name))
+    """Read the committed files of anatomy ``name`` from the repository's ``anatomies/`` (the text
+    meshes through the start-up cache: :func:`cached_anatomy_meshes`)."""
+    d = bundled_anatomy_dir()
+    return read_anatomy(d, check_anatomy_name(name), cached_anatomy_meshes(d, name))

@@ -7,7 +7,7 @@ import numpy as np
 
 
 __all__ = ["tet_signed_volumes", "fix_tet_orientation", "tet_boundary_faces", "interior_vertex_mask",
-           "check_soft_volume", "problematic_simplices", "refine_volume_for_soft", "vtk_text"]
+           "check_soft_volume", "problematic_simplices", "refine_volume_for_soft", "vtk_text", "obj_text"]
 
 
 def tet_signed_volumes(vertices: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -206,12 +206,25 @@ def refine_volume_for_soft(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.n
 def vtk_text(v: np.ndarray, t: np.ndarray, *, title: str = "magdrake tets", digits: int = 17) -> str:
     """Legacy VTK unstructured-grid text of the tets ``t`` (k, 4) on the vertices ``v`` (n, 3), m,
     with ``digits`` significant digits (17: the floats exactly); what Drake's ``Mesh`` reads as a
-    volume through an ``InMemoryMesh``."""
-    f = f"{{:.{int(digits)}g}}"
-    lines = ["# vtk DataFile Version 3.0", title, "ASCII", "DATASET UNSTRUCTURED_GRID", f"POINTS {len(v)} double"]
-    lines += [f"{f.format(x)} {f.format(y)} {f.format(z)}" for x, y, z in v]
-    lines.append(f"CELLS {len(t)} {5 * len(t)}")
-    lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in t]
-    lines.append(f"CELL_TYPES {len(t)}")
-    lines += ["10"] * len(t)
-    return "\n".join(lines) + "\n"
+    volume through an ``InMemoryMesh``.
+
+    Formatted by one ``%`` operation per block (``"%.9g" % x`` is ``format(x, ".9g")``): the
+    same text as a line-by-line f-string, 5x sooner (63k tets: 0.05 s instead of 0.26 s)."""
+    v = np.asarray(v, dtype=float).reshape(-1, 3)
+    t = np.asarray(t).reshape(-1, 4)
+    f = f"%.{int(digits)}g"
+    head = "\n".join(["# vtk DataFile Version 3.0", title, "ASCII", "DATASET UNSTRUCTURED_GRID",
+                      f"POINTS {len(v)} double"]) + "\n"
+    points = (f"{f} {f} {f}\n" * len(v)) % tuple(v.ravel().tolist())
+    cells = ("4 %d %d %d %d\n" * len(t)) % tuple(t.astype(np.int64).ravel().tolist())
+    return head + points + f"CELLS {len(t)} {5 * len(t)}\n" + cells + f"CELL_TYPES {len(t)}\n" + "10\n" * len(t)
+
+
+def obj_text(v: np.ndarray, f: np.ndarray) -> str:
+    """A triangle mesh (vertices (n, 3), faces (m, 3), 0-based) as Wavefront OBJ text, 9
+    significant digits (the text of ``plant.anatomy_contact.obj_text``, formatted like
+    :func:`vtk_text`: one ``%`` operation per block)."""
+    v = np.asarray(v, dtype=float).reshape(-1, 3)
+    f = np.asarray(f).reshape(-1, 3)
+    return (("v %.9g %.9g %.9g\n" * len(v)) % tuple(v.ravel().tolist())
+            + ("f %d %d %d\n" * len(f)) % tuple((f.astype(np.int64) + 1).ravel().tolist()))

@@ -1,0 +1,117 @@
+"""Issue 16 goal 3 (start-up): the bundled anatomies' text meshes come from the per-user start-up
+cache keyed on their files and parsing code; the Drake mesh texts are formatted in blocks.
+
+References: the text files parsed again (the cache must give the same arrays), and the
+line-by-line f-string formatting the block formatting replaced (kept here only as the oracle)."""
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from magdrake.models.anatomy import anatomy_files as af
+from magdrake.models.anatomy.tet_mesh import obj_text, vtk_text
+
+
+def _vtk_lines(v, t, *, title="magdrake tets", digits=17):  # the former implementation: the oracle
+    f = f"{{:.{int(digits)}g}}"
+    lines = ["# vtk DataFile Version 3.0", title, "ASCII", "DATASET UNSTRUCTURED_GRID", f"POINTS {len(v)} double"]
+    lines += [f"{f.format(x)} {f.format(y)} {f.format(z)}" for x, y, z in v]
+    lines.append(f"CELLS {len(t)} {5 * len(t)}")
+    lines += [f"4 {a} {b} {c} {d}" for a, b, c, d in t]
+    lines.append(f"CELL_TYPES {len(t)}")
+    lines += ["10"] * len(t)
+    return "\n".join(lines) + "\n"
+
+
+def _obj_lines(v, f):  # plant.anatomy_contact.obj_text's formatting: the oracle
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("digits", [9, 17])
+def test_vtk_and_obj_text_equal_the_line_by_line_text(digits):
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(200, 3)) * np.array([1e-3, 1.0, 1e4])
+    v[0] = [-0.0, 5e-324, 1.0 / 3.0]
+    t = rng.integers(0, 200, size=(500, 4))
+    assert vtk_text(v, t, title="x", digits=digits) == _vtk_lines(v, t, title="x", digits=digits)
+    assert vtk_text(v[:0], t[:0]) == _vtk_lines(v[:0], t[:0])
+    assert obj_text(v, t[:, :3]) == _obj_lines(v, t[:, :3])
+
+
+def test_obj_text_is_the_anatomy_contact_text():
+    from magdrake.plant.anatomy_contact import obj_text as contact_obj_text
+
+    a = af.load_bundled_anatomy("aortic_arch")
+    assert obj_text(a.wall_vertices, a.wall_faces) == contact_obj_text(a.wall_vertices, a.wall_faces)
+
+
+def _copy_anatomy(src, dst, name):
+    dst.mkdir()
+    for f in af.anatomy_mesh_files(src, name) + [src / f"{name}_meta.json"]:
+        shutil.copy2(f, dst / f.name)
+
+
+def test_cached_anatomy_meshes_hit_miss_and_damage(tmp_path, monkeypatch):
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path / "cache"))
+    name = "aortic_arch"
+    d = tmp_path / "anat"
+    _copy_anatomy(af.bundled_anatomy_dir(), d, name)
+    want = af.read_anatomy_meshes(d, name)
+    st = {}
+    got = af.cached_anatomy_meshes(d, name, stats=st)
+    assert not st["hit"]
+    again = af.cached_anatomy_meshes(d, name, stats=st)
+    assert st["hit"]
+    for k in want:
+        assert got[k].dtype == want[k].dtype and again[k].tobytes() == want[k].tobytes(), k
+    # the whole anatomy read through the cache equals the parsed one
+    a, b = af.read_anatomy(d, name), af.read_anatomy(d, name, again)
+    assert a.tets.tobytes() == b.tets.tobytes() and sorted(a.targets) == sorted(b.targets)
+
+    # an input changed: a miss, and the new contents are what is returned
+    wall = d / f"{name}_wall.obj"
+    text = wall.read_text().splitlines()
+    i = next(k for k, s in enumerate(text) if s.startswith("v "))
+    text[i] = "v 1.5 2.5 3.5"
+    wall.write_text("\n".join(text) + "\n")
+    os.utime(wall, ns=(wall.stat().st_atime_ns, wall.stat().st_mtime_ns + 10**9))
+    changed = af.cached_anatomy_meshes(d, name, stats=st)
+    assert not st["hit"]
+    assert changed["wall_v"][0].tolist() == [1.5, 2.5, 3.5]
+    assert af.cached_anatomy_meshes(d, name, stats=st)["wall_v"][0].tolist() == [1.5, 2.5, 3.5] and st["hit"]
+
+    # a damaged entry is recomputed, not an error
+    st["path"].write_bytes(st["path"].read_bytes()[:100])
+    fixed = af.cached_anatomy_meshes(d, name, stats=st)
+    assert not st["hit"] and fixed["tets"].tobytes() == want["tets"].tobytes()
+    assert af.cached_anatomy_meshes(d, name, stats=st) is not None and st["hit"]
+
+
+def test_cached_anatomy_meshes_key_has_the_parsing_code(tmp_path, monkeypatch):
+    """Another parser (the module's source) is another key."""
+    from magdrake.models import cache
+
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path / "cache"))
+    seen = []
+    real = cache.source_stamp
+    monkeypatch.setattr(cache, "source_stamp", lambda *m: (seen.append(m), real(*m))[1])
+    st = {}
+    af.cached_anatomy_meshes(af.bundled_anatomy_dir(), "aortic_arch", stats=st)
+    assert seen and seen[-1][0] is af
+    monkeypatch.setattr(cache, "source_stamp", lambda *m: ["another parser"])
+    af.cached_anatomy_meshes(af.bundled_anatomy_dir(), "aortic_arch", stats=st)
+    assert not st["hit"]
+
+
+def test_cache_not_writable_still_loads(tmp_path, monkeypatch):
+    ro = tmp_path / "ro"
+    ro.write_text("a file where the cache folder should be")  # mkdir fails: nothing stored
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(ro))
+    st = {}
+    got = af.cached_anatomy_meshes(af.bundled_anatomy_dir(), "aortic_arch", stats=st)
+    assert not st["hit"] and len(got["tets"]) > 0

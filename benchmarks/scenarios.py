@@ -1,6 +1,7 @@
 """Real-time factor of the bundled scenarios against their Drake-only bound, headless, in one run.
 
 Usage: python benchmarks/scenarios.py [--duration S] [--repeat N] [--no-bound] [NAME ...]
+       python benchmarks/scenarios.py --start-only [--before TREE] [--repeat N] [NAME ...]
 
 For each scenario (default: every bundled one), side by side in one process:
 
@@ -23,6 +24,13 @@ For each scenario (default: every bundled one), side by side in one process:
 
 ``--no-bound`` skips the instrumented run (half the time; ratio not printed).  ``--repeat`` keeps
 the fastest plain and instrumented run per scenario.
+
+``--start-only`` skips the loop: start to first step of fresh processes
+(``benchmarks/startup_probe.py``: interpreter start, imports, scenario file, build, Simulator and
+Initialize, one plant step), cold (an empty start-up cache) and warm (the cache the cold run
+filled), wall and process CPU seconds, and the warm run's slowest build stages.  With ``--before
+TREE`` (e.g. ``/work/baseline``) the same probe runs on that tree too, alternately with this one,
+each with its own empty cache: before/after side by side.  ``--repeat`` keeps the fastest warm run.
 """
 from __future__ import annotations
 
@@ -31,6 +39,10 @@ import time
 _T_IMPORT0 = time.perf_counter()
 
 import argparse  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -62,14 +74,51 @@ def plain_run(name: str, duration: float, tmp: Path) -> dict:
     return m
 
 
+_PROBE = Path(__file__).resolve().parent / "startup_probe.py"
+
+
+def probe(name: str, tree: Path, cache: Path) -> dict:
+    """``startup_probe.py`` on ``name`` in a fresh process importing magdrake from ``tree``."""
+    env = dict(os.environ, MAGDRAKE_CACHE_DIR=str(cache), PYTHONPATH=str(tree))
+    r = subprocess.run([sys.executable, str(_PROBE), name], cwd=str(tree), env=env, capture_output=True, text=True)
+    lines = [x for x in r.stdout.splitlines() if x.startswith("{")]
+    if r.returncode or not lines:
+        raise RuntimeError(f"startup probe of {name} in {tree} failed:\n{r.stderr[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def start_only(names, trees: dict, repeat: int) -> None:
+    """Cold and warm start to first step per scenario and tree (see the module docstring)."""
+    print(f"{'scenario':30s} {'tree':>6s} {'cold':>6s} {'cpu':>6s} {'warm':>6s} {'cpu':>6s} {'import':>6s} "
+          f"{'build':>6s} {'init':>6s}  slowest warm stages (wall s)")
+    print(f"{'':30s} {'':>6s} {'s':>6s} {'s':>6s} {'s':>6s} {'s':>6s} {'s':>6s} {'s':>6s} {'s':>6s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            for label, tree in trees.items():
+                cache = Path(tmp) / f"{label}-{name}"
+                cold = probe(name, tree, cache)
+                warm = min((probe(name, tree, cache) for _ in range(max(repeat, 1))), key=lambda m: m["total_cpu"])
+                st = sorted(warm["stages"].items(), key=lambda kv: -kv[1])[:2]
+                print(f"{name:30s} {label:>6s} {cold['total']:6.2f} {cold['total_cpu']:6.2f} {warm['total']:6.2f} "
+                      f"{warm['total_cpu']:6.2f} {warm['imports']:6.2f} {warm['build']:6.2f} {warm['init']:6.2f}  "
+                      + "; ".join(f"{k.split(' (')[0]} {v:.2f}" for k, v in st), flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", help="scenarios (default: every bundled scenario)")
     ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per scenario")
     ap.add_argument("--repeat", type=int, default=1, help="runs per scenario (fastest kept)")
     ap.add_argument("--no-bound", action="store_true", help="skip the instrumented run (no bound, no ratio)")
+    ap.add_argument("--start-only", action="store_true", help="start to first step only (cold and warm), no loop")
+    ap.add_argument("--before", type=Path, default=None, help="with --start-only: also this tree (before)")
     args = ap.parse_args(argv)
     names = args.names or sorted(bundled_scenarios())
+    if args.start_only:
+        here = Path(__file__).resolve().parents[1]
+        trees = {"before": args.before.resolve(), "after": here} if args.before else {"this": here}
+        start_only(names, trees, args.repeat)
+        return 0
     print(f"imports (pydrake, magdrake): {_T_IMPORT:.2f} s")
     print(f"{'scenario':30s} {'sim s':>5s} {'step':>4s} {'segs':>4s} {'RTFcpu':>6s} {'RTF':>6s} {'bound':>6s} "
           f"{'ratio':>5s} {'build':>6s} {'build2':>6s} {'first':>6s} {'goal':>9s}  status")

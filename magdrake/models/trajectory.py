@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Optional, Union
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
 __all__ = ["PathTrajectory", "PathSpec", "square", "raster", "square_wave", "HEADING_MODES"]
 
@@ -119,6 +118,8 @@ class PathTrajectory:
         u = np.concatenate([[0.0], np.cumsum(chords)])
         u /= u[-1]
         self._u_knots = u
+        from scipy.interpolate import make_interp_spline  # here: importing it costs 0.4-0.8 s of start-up
+
         self._spline = make_interp_spline(u, P, k=self.degree)
         self._dspline = self._spline.derivative()
         self._build_arclength(samples_per_segment)
@@ -163,6 +164,8 @@ class PathTrajectory:
         self.total_length = float(s[-1])
         dsdu = np.linalg.norm(self._dspline(grid), axis=1)
         if np.min(dsdu) > 1e-9 * self.total_length:
+            from scipy.interpolate import CubicHermiteSpline
+
             self._s_to_u = CubicHermiteSpline(s, grid, 1.0 / dsdu)
         else:  # a cusp (zero parametric speed) on the grid: fall back to linear inversion
             self._s_to_u = lambda x: np.interp(x, s, grid)

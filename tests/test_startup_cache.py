@@ -115,3 +115,46 @@ def test_cache_not_writable_still_loads(tmp_path, monkeypatch):
     st = {}
     got = af.cached_anatomy_meshes(af.bundled_anatomy_dir(), "aortic_arch", stats=st)
     assert not st["hit"] and len(got["tets"]) > 0
+
+
+def _shoot_numpy(p0, t0, M0, F, ell, EI, n):  # the former vectorised RK4 of eq. (2): the oracle
+    h = ell / n
+    r, t, M = np.repeat(p0[None], len(M0), 0), np.repeat(t0[None], len(M0), 0), M0.copy()
+    rhs = lambda t, M: (np.cross(M / EI, t), np.cross(F, t))  # noqa: E731
+    for _ in range(n):
+        k1t, k1m = rhs(t, M)
+        t2, M2 = t + 0.5 * h * k1t, M + 0.5 * h * k1m
+        k2t, k2m = rhs(t2, M2)
+        t3, M3 = t + 0.5 * h * k2t, M + 0.5 * h * k2m
+        k3t, k3m = rhs(t3, M3)
+        t4, M4 = t + h * k3t, M + h * k3m
+        k4t, k4m = rhs(t4, M4)
+        r = r + h / 6.0 * (t + 2.0 * t2 + 2.0 * t3 + t4)
+        t = t + h / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
+        t = t / np.linalg.norm(t, axis=1, keepdims=True)
+        M = M + h / 6.0 * (k1m + 2.0 * k2m + 2.0 * k3m + k4m)
+    return r, t, M
+
+
+def test_rod_statics_shooting_on_floats_is_the_vectorised_rk4_bit_for_bit():
+    """The float-by-float RK4 (start-up: the cold statics table of case2, 22 s -> 1.3 s) does the
+    vectorised numpy RK4's operations in its order: the same bits, so a table computed by either
+    is the same table."""
+    from magdrake.models import rod_statics as rs
+
+    rng = np.random.default_rng(7)
+    for K in (1, 5, 6):
+        p0, t0 = rng.normal(size=3), rng.normal(size=3)
+        t0 /= np.linalg.norm(t0)
+        M0, F = rng.normal(size=(K, 3)) * 1e-3, rng.normal(size=(K, 3)) * 1e-2
+        ell, EI = 0.31, 1.7e-3
+        n = 124
+        want = _shoot_numpy(p0, t0, M0, F, ell, EI, n)
+        got = rs._shoot(p0, t0, M0, F, ell, EI, n)
+        for g, w in zip(got, want):
+            assert g.shape == w.shape and g.tobytes() == w.tobytes()
+        full = rs._shoot(p0, t0, M0, F, ell, EI, n, keep=True)
+        assert [a.shape for a in full] == [(n + 1, K, 3)] * 3
+        for g, w in zip(full, want):
+            assert g[-1].tobytes() == w.tobytes()
+        assert full[0][0].tolist() == [p0.tolist()] * K

@@ -158,3 +158,22 @@ def test_rod_statics_shooting_on_floats_is_the_vectorised_rk4_bit_for_bit():
         for g, w in zip(full, want):
             assert g[-1].tobytes() == w.tobytes()
         assert full[0][0].tolist() == [p0.tolist()] * K
+
+
+def test_wall_piece_rays_cast_in_one_batch_equal_one_by_one():
+    """compute_wall_pieces casts all of a branch's rays at once (cold start-up: 1.7-2.4x
+    sooner); each ray's result must be the one it gets cast alone (different tmax per ray too)."""
+    from magdrake.models.anatomy.lumen_geometry import LumenGeometry
+
+    g = LumenGeometry.from_anatomy(af.load_bundled_anatomy("vascular_phantom"))
+    p, r = g.branches[0]
+    rng = np.random.default_rng(5)
+    idx = rng.integers(0, len(p), 12)
+    u = rng.normal(size=(12, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    tmax = 1.25 * r[idx] + 0.004
+    t_all, n_all, ok_all = g._cast(p[idx], u, tmax)
+    assert ok_all.any()
+    for k in range(12):
+        t1, n1, ok1 = g._cast(p[idx[k]][None], u[k][None], float(tmax[k]))
+        assert t1[0] == t_all[k] and ok1[0] == ok_all[k] and n1[0].tobytes() == n_all[k].tobytes()

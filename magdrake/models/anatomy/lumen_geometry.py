@@ -517,31 +517,34 @@ class LumenGeometry:
                 Rm.append(np.column_stack([xa, np.cross(n, xa), n]))
                 S.append([length, width, thickness])
 
+        # Per branch, the rays of every station are cast in one batch, then the sub-rays of every
+        # irregular ray in a second one, and the pieces are appended station by station in the
+        # order of a station-by-station cast (each ray's cast and queries depend on that ray only:
+        # the same numbers, about 30x fewer query calls).
+        offs = (np.arange(refine) - 0.5 * (refine - 1)) / refine
         for b, (p, r) in enumerate(self.branches):
             pts, rad = _resample(p, r, spacing)
             T, N, Bn = tube_frames(pts)
             ds = np.linalg.norm(np.diff(pts, axis=0), axis=1).mean()
             kvec = np.gradient(T, axis=0) / ds                     # curvature vector kappa n_c
             own = self._branch_distance(pts, exclude=b)
-            for i in range(len(pts)):
-                if own[i] < 0.0:
-                    continue
-                u = np.cos(ang)[:, None] * N[i] + np.sin(ang)[:, None] * Bn[i]
-                tmax = 1.25 * rad[i] + 2.0 * kmax
-                O = np.repeat(pts[i][None], sectors, axis=0)
-                t1, nrm, ok = self._cast(O, u, tmax)
-                regular = ok & (np.abs(t1 - rad[i]) <= 0.03 * rad[i]) & (np.einsum("ij,ij->i", nrm, u) >= 0.98)
-                js = np.nonzero(regular)[0]
-                add_tiles(O[js], u[js], t1[js], nrm[js], np.repeat(T[i][None], len(js), 0), kvec[i], spacing,
-                          math.pi / sectors)
+            stations = [i for i in range(len(pts)) if not own[i] < 0.0]
+            if not stations:
+                continue
+            tmax = 1.25 * rad + 2.0 * kmax
+            U = {i: np.cos(ang)[:, None] * N[i] + np.sin(ang)[:, None] * Bn[i] for i in stations}
+            O_all = np.concatenate([np.repeat(pts[i][None], sectors, axis=0) for i in stations])
+            t1_all, nrm_all, ok_all = self._cast(O_all, np.concatenate([U[i] for i in stations]),
+                                                 np.repeat(tmax[stations], sectors))
+            coarse, subs = {}, []
+            for k, i in enumerate(stations):
+                sl = slice(k * sectors, (k + 1) * sectors)
+                t1, nrm, ok = t1_all[sl], nrm_all[sl], ok_all[sl]
+                regular = ok & (np.abs(t1 - rad[i]) <= 0.03 * rad[i]) & (np.einsum("ij,ij->i", nrm, U[i]) >= 0.98)
+                coarse[i] = (t1, nrm, ok, regular)
                 if refine <= 1:
-                    js = np.nonzero(ok & ~regular)[0]
-                    add_tiles(O[js], u[js], t1[js], nrm[js], np.repeat(T[i][None], len(js), 0), kvec[i], spacing,
-                              math.pi / sectors)
                     continue
-                # irregular rays (junction fillets, branch holes): refine x refine sub-tiles
-                offs = (np.arange(refine) - 0.5 * (refine - 1)) / refine
-                for j in np.nonzero(~regular)[0]:
+                for j in np.nonzero(~regular)[0]:  # irregular rays (junction fillets, branch holes)
                     sub_o, sub_u, sub_t = [], [], []
                     for fs in offs:
                         x = min(max(i + fs, 0.0), len(pts) - 1.0)
@@ -557,8 +560,30 @@ class LumenGeometry:
                             sub_o.append(o)
                             sub_u.append(math.cos(th) * Nn + math.sin(th) * Bb)
                             sub_t.append(Tt)
-                    sub_o, sub_u, sub_t = np.array(sub_o), np.array(sub_u), np.array(sub_t)
-                    t1s, ns, oks = self._cast(sub_o, sub_u, tmax)
+                    subs.append((i, np.array(sub_o), np.array(sub_u), np.array(sub_t)))
+            if subs:
+                ns_rays = [len(so) for _, so, _, _ in subs]
+                st1, sns, soks = self._cast(np.concatenate([so for _, so, _, _ in subs]),
+                                            np.concatenate([su for _, _, su, _ in subs]),
+                                            np.concatenate([np.full(n, tmax[i]) for (i, _, _, _), n in zip(subs, ns_rays)]))
+                bounds = np.concatenate([[0], np.cumsum(ns_rays)])
+            per_station = {}
+            for q, (i, so, su, stt) in enumerate(subs):
+                sl = slice(bounds[q], bounds[q + 1])
+                per_station.setdefault(i, []).append((so, su, stt, st1[sl], sns[sl], soks[sl]))
+            for i in stations:
+                t1, nrm, ok, regular = coarse[i]
+                O = np.repeat(pts[i][None], sectors, axis=0)
+                u = U[i]
+                js = np.nonzero(regular)[0]
+                add_tiles(O[js], u[js], t1[js], nrm[js], np.repeat(T[i][None], len(js), 0), kvec[i], spacing,
+                          math.pi / sectors)
+                if refine <= 1:
+                    js = np.nonzero(ok & ~regular)[0]
+                    add_tiles(O[js], u[js], t1[js], nrm[js], np.repeat(T[i][None], len(js), 0), kvec[i], spacing,
+                              math.pi / sectors)
+                    continue
+                for sub_o, sub_u, sub_t, t1s, ns, oks in per_station.get(i, []):
                     k = np.nonzero(oks)[0]
                     if junction_sphere_radius:
                         k = k[np.einsum("ij,ij->i", ns[k], sub_u[k]) >= 1.0 / max_obliquity]
@@ -571,16 +596,19 @@ class LumenGeometry:
         return WallPieces(np.array(C).reshape(-1, 3), np.array(Rm).reshape(-1, 3, 3), np.array(S).reshape(-1, 3),
                           np.array(SC).reshape(-1, 3), np.array(SR, dtype=float))
 
-    def _cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: float, n_march: int = 24):
-        """First wall crossing along rays o + t u, t in [0, tmax]: (t*, wall normal, found)."""
-        ts = np.linspace(0.0, tmax, n_march)
-        X = origins[:, None, :] + ts[None, :, None] * dirs[:, None, :]
+    def _cast(self, origins: np.ndarray, dirs: np.ndarray, tmax, n_march: int = 24):
+        """First wall crossing along rays o + t u, t in [0, tmax] (a float, or one per ray):
+        (t*, wall normal, found)."""
+        tmax = np.broadcast_to(np.asarray(tmax, dtype=float), (len(dirs),))
+        ts = np.linspace(0.0, tmax, n_march, axis=1)             # (rays, n_march)
+        X = origins[:, None, :] + ts[:, :, None] * dirs[:, None, :]
         ph = self.query(X.reshape(-1, 3)).phi.reshape(len(dirs), n_march)
         ph = np.where(np.isneginf(ph), np.nan, ph)
         cross = (ph[:, :-1] < 0) & (ph[:, 1:] >= 0)
         ok = cross.any(axis=1) & ~np.isnan(ph).any(axis=1)
         k0 = np.argmax(cross, axis=1)
-        t0, t1 = ts[k0], ts[k0 + 1]
+        rows = np.arange(len(dirs))
+        t0, t1 = ts[rows, k0], ts[rows, k0 + 1]
         for _ in range(30):                                   # bisection, all rays at once
             tm = 0.5 * (t0 + t1)
             inside = self.query(origins + tm[:, None] * dirs, exact=True).phi < 0

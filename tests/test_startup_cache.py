@@ -177,3 +177,37 @@ def test_wall_piece_rays_cast_in_one_batch_equal_one_by_one():
     for k in range(12):
         t1, n1, ok1 = g._cast(p[idx[k]][None], u[k][None], float(tmax[k]))
         assert t1[0] == t_all[k] and ok1[0] == ok_all[k] and n1[0].tobytes() == n_all[k].tobytes()
+
+
+def test_build_stages_report_cache_misses_without_ending_the_stage(tmp_path, monkeypatch):
+    """A cold build says what it computes (progress of a long build); a warm one says nothing."""
+    from magdrake.builders.stages import mark_stage, reporting_build_stages
+    from magdrake.models import cache
+
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path))
+    for cold in (True, False):
+        got = []
+        with reporting_build_stages(lambda name, s: got.append((name, s))):
+            cache.cached_arrays("table", ["k", 1], lambda: {"x": np.ones(3)})
+            mark_stage("anatomy")
+        names = [n for n, _ in got]
+        if cold:
+            assert len(names) == 2 and "computing table" in names[0] and names[1] == "anatomy"
+            assert 0 <= got[0][1] <= got[1][1]
+        else:
+            assert names == ["anatomy"]
+    assert cache.MISS_REPORTER.get() is None  # outside the with: no reporter
+    cache.cached_arrays("table", ["k", 2], lambda: {"x": np.ones(3)})  # a miss with nobody told: fine
+
+
+def test_prune_removes_stale_temporary_files(tmp_path, monkeypatch):
+    from magdrake.models import cache
+
+    monkeypatch.setenv("MAGDRAKE_CACHE_DIR", str(tmp_path))
+    (tmp_path / "k").mkdir()
+    old, new = tmp_path / "k" / "a.tmp", tmp_path / "k" / "b.tmp"
+    old.write_bytes(b"x" * 10)
+    new.write_bytes(b"y" * 10)
+    os.utime(old, (0, 0))
+    cache.prune()
+    assert not old.exists() and new.exists()  # a write in progress (new) is left alone

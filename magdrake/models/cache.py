@@ -18,20 +18,27 @@ skipped silently: the value is computed and returned.
 """
 from __future__ import annotations
 
+import contextvars
 import hashlib
 import json
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["cache_dir", "cache_enabled", "max_bytes", "entry_key", "cached_arrays", "file_stamp", "source_stamp", "clear"]
+__all__ = ["cache_dir", "cache_enabled", "max_bytes", "entry_key", "cached_arrays", "file_stamp", "source_stamp", "clear",
+           "MISS_REPORTER"]
 
 FORMAT = 1
 DEFAULT_MAX_MB = 512.0
 _OFF = {"0", "off", "no", "false"}
+_STALE_TMP_S = 3600.0  # a temporary file this old is a write that died: removed by prune()
+#: ``callable(kind)`` told before an entry is computed (a cache miss: the slow path of a cold
+#: start); set by :func:`magdrake.builders.stages.reporting_build_stages` for its progress lines.
+MISS_REPORTER: contextvars.ContextVar = contextvars.ContextVar("magdrake_cache_miss", default=None)
 
 
 def cache_enabled() -> bool:
@@ -136,6 +143,13 @@ def prune(limit: int | None = None) -> int:
     :func:`max_bytes`); returns the bytes left."""
     limit = max_bytes() if limit is None else int(limit)
     root = cache_dir()
+    now = time.time()
+    for p in root.glob("*/*.tmp"):  # left by a process killed while writing
+        try:
+            if now - p.stat().st_mtime > _STALE_TMP_S:
+                p.unlink()
+        except OSError:
+            pass
     files = []
     for p in root.glob("*/*.npz"):
         try:
@@ -168,6 +182,9 @@ def cached_arrays(kind: str, parts, compute: Callable[[], dict], *, stats: dict 
         stats.update(hit=got is not None, path=path)
     if got is not None:
         return got
+    report = MISS_REPORTER.get()
+    if report is not None:
+        report(kind)
     arrays = {k: np.asarray(v) for k, v in compute().items()}
     _store(path, arrays)
     return arrays

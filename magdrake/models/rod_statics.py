@@ -46,6 +46,14 @@ def _normal_basis(t):
     return e1, np.cross(t, e1)
 
 
+def _rates(tx, ty, tz, mx, my, mz, fx, fy, fz, EI):
+    """One RK4 stage's rates of eq. (2) on floats: t' = (M / EI) x t and M' = F x t (numpy.cross's
+    products and differences, in its order)."""
+    ax, ay, az = mx / EI, my / EI, mz / EI
+    return (ay * tz - az * ty, az * tx - ax * tz, ax * ty - ay * tx,
+            fy * tz - fz * ty, fz * tx - fx * tz, fx * ty - fy * tx)
+
+
 def _shoot_row(p0, t0, M0, F, h: float, n: int, EI: float, keep: bool):
     """RK4 of eq. (2) for one parameter set, on Python floats: the same operations in the same
     order as the vectorised form (numpy.cross's products and differences, numpy.linalg.norm's
@@ -59,25 +67,16 @@ def _shoot_row(p0, t0, M0, F, h: float, n: int, EI: float, keep: bool):
     hh, h6 = 0.5 * h, h / 6.0
     out = [((rx, ry, rz), (tx, ty, tz), (mx, my, mz))] if keep else None
     for _ in range(n):
-        # stage 1: k1t = (M / EI) x t, k1m = F x t
-        ax, ay, az = mx / EI, my / EI, mz / EI
-        k1tx, k1ty, k1tz = ay * tz - az * ty, az * tx - ax * tz, ax * ty - ay * tx
-        k1mx, k1my, k1mz = fy * tz - fz * ty, fz * tx - fx * tz, fx * ty - fy * tx
+        k1tx, k1ty, k1tz, k1mx, k1my, k1mz = _rates(tx, ty, tz, mx, my, mz, fx, fy, fz, EI)
         t2x, t2y, t2z = tx + hh * k1tx, ty + hh * k1ty, tz + hh * k1tz
         m2x, m2y, m2z = mx + hh * k1mx, my + hh * k1my, mz + hh * k1mz
-        ax, ay, az = m2x / EI, m2y / EI, m2z / EI
-        k2tx, k2ty, k2tz = ay * t2z - az * t2y, az * t2x - ax * t2z, ax * t2y - ay * t2x
-        k2mx, k2my, k2mz = fy * t2z - fz * t2y, fz * t2x - fx * t2z, fx * t2y - fy * t2x
+        k2tx, k2ty, k2tz, k2mx, k2my, k2mz = _rates(t2x, t2y, t2z, m2x, m2y, m2z, fx, fy, fz, EI)
         t3x, t3y, t3z = tx + hh * k2tx, ty + hh * k2ty, tz + hh * k2tz
         m3x, m3y, m3z = mx + hh * k2mx, my + hh * k2my, mz + hh * k2mz
-        ax, ay, az = m3x / EI, m3y / EI, m3z / EI
-        k3tx, k3ty, k3tz = ay * t3z - az * t3y, az * t3x - ax * t3z, ax * t3y - ay * t3x
-        k3mx, k3my, k3mz = fy * t3z - fz * t3y, fz * t3x - fx * t3z, fx * t3y - fy * t3x
+        k3tx, k3ty, k3tz, k3mx, k3my, k3mz = _rates(t3x, t3y, t3z, m3x, m3y, m3z, fx, fy, fz, EI)
         t4x, t4y, t4z = tx + h * k3tx, ty + h * k3ty, tz + h * k3tz
         m4x, m4y, m4z = mx + h * k3mx, my + h * k3my, mz + h * k3mz
-        ax, ay, az = m4x / EI, m4y / EI, m4z / EI
-        k4tx, k4ty, k4tz = ay * t4z - az * t4y, az * t4x - ax * t4z, ax * t4y - ay * t4x
-        k4mx, k4my, k4mz = fy * t4z - fz * t4y, fz * t4x - fx * t4z, fx * t4y - fy * t4x
+        k4tx, k4ty, k4tz, k4mx, k4my, k4mz = _rates(t4x, t4y, t4z, m4x, m4y, m4z, fx, fy, fz, EI)
         rx = rx + h6 * (tx + 2.0 * t2x + 2.0 * t3x + t4x)
         ry = ry + h6 * (ty + 2.0 * t2y + 2.0 * t3y + t4y)
         rz = rz + h6 * (tz + 2.0 * t2z + 2.0 * t3z + t4z)

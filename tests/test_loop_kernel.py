@@ -13,11 +13,12 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
+from scipy.integrate import IntegrationWarning, quad
 from scipy.special import ellipe, ellipkm1
 
 from magdrake.models import loop_kernel
@@ -152,8 +153,14 @@ def _biot_savart(x, current=1.0):
         g = np.stack([np.cross(dl, e) for e in np.eye(3)], axis=1) / r**3 - 3.0 * np.outer(np.cross(dl, R), R) / r**5
         return np.concatenate([b, g.ravel()])
 
-    out = np.array([quad(lambda ph, k=k: parts(ph)[k], phi0 - np.pi, phi0 + np.pi, points=[phi0],
-                         epsabs=0, epsrel=1e-13, limit=500)[0] for k in range(12)])
+    # epsrel 1e-13 is near the limit of double precision: where the integrand cancels (components
+    # that vanish by symmetry near the axis, the far field, some gradient entries) quad warns that
+    # it cannot certify it. The test's tolerance allows for that cancellation (2e-13 (1 + a/d + r/a),
+    # on whole vectors and matrices); a reference that really missed would fail the test, not pass it.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IntegrationWarning)
+        out = np.array([quad(lambda ph, k=k: parts(ph)[k], phi0 - np.pi, phi0 + np.pi, points=[phi0],
+                             epsabs=0, epsrel=1e-13, limit=500)[0] for k in range(12)])
     out *= MU0 * current / (4.0 * np.pi)
     return out[:3], out[3:].reshape(3, 3)
 

@@ -26,7 +26,7 @@ def _vtk_lines(v, t, *, title="magdrake tets", digits=17):  # the former impleme
     return "\n".join(lines) + "\n"
 
 
-def _obj_lines(v, f):  # plant.anatomy_contact.obj_text's formatting: the oracle
+def _obj_lines(v, f):  # the former plant.anatomy_contact.obj_text, line by line: the oracle
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f]
     return "\n".join(lines) + "\n"
@@ -44,10 +44,9 @@ def test_vtk_and_obj_text_equal_the_line_by_line_text(digits):
 
 
 def test_obj_text_is_the_anatomy_contact_text():
-    from magdrake.plant.anatomy_contact import obj_text as contact_obj_text
-
+    # the wall mesh Drake gets (plant.anatomy_contact uses tet_mesh.obj_text) on a real anatomy
     a = af.load_bundled_anatomy("aortic_arch")
-    assert obj_text(a.wall_vertices, a.wall_faces) == contact_obj_text(a.wall_vertices, a.wall_faces)
+    assert obj_text(a.wall_vertices, a.wall_faces) == _obj_lines(a.wall_vertices, a.wall_faces)
 
 
 def _copy_anatomy(src, dst, name):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unit_vector"]
+__all__ = ["cross3", "unit_vector"]
 
 
 def unit_vector(v, what: str = "vector", *, dim: int | None = 3, tol: float = 0.0, error=ValueError) -> np.ndarray:
@@ -18,3 +18,11 @@ def unit_vector(v, what: str = "vector", *, dim: int | None = 3, tol: float = 0.
         shape = f"({dim},) " if dim is not None else ""
         raise error(f"{what} must be a finite non-zero {shape}vector, got {np.asarray(v).tolist()!r}")
     return a / n
+
+
+def cross3(a, b) -> np.ndarray:
+    """a x b of two 3-vectors: the same products and differences as ``np.cross`` (the same
+    value), without its axis handling, which costs ten times the arithmetic for one pair."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

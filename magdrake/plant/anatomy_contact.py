@@ -116,7 +116,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import CoulombFriction, DiscreteContactApproximation
 
 from ..models.anatomy.lumen_geometry import LumenGeometry
-from ..models.anatomy.tet_mesh import vtk_text
+from ..models.anatomy.tet_mesh import obj_text, vtk_text  # obj_text: re-exported for the builders
 
 _BUILD_LOG = logging.getLogger("magdrake.build")
 
@@ -267,13 +267,6 @@ class AnatomyContact:
     robot_hydroelastic_moduli: dict = field(default_factory=dict)  # hydroelastic_robot_side: {robot name: E_r}
     force_system: object | None = None  # the LumenContactForce system, once connected
     wall_pieces: object | None = None
-
-
-def obj_text(v: np.ndarray, f: np.ndarray) -> str:
-    """A triangle mesh (vertices (n, 3), faces (m, 3), 0-based) as Wavefront OBJ text."""
-    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f]
-    return "\n".join(lines) + "\n"
 
 
 def material_proximity_properties(m: ContactMaterial, dt: float, *,

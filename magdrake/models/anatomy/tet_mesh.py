@@ -222,8 +222,8 @@ def vtk_text(v: np.ndarray, t: np.ndarray, *, title: str = "magdrake tets", digi
 
 def obj_text(v: np.ndarray, f: np.ndarray) -> str:
     """A triangle mesh (vertices (n, 3), faces (m, 3), 0-based) as Wavefront OBJ text, 9
-    significant digits (the text of ``plant.anatomy_contact.obj_text``, formatted like
-    :func:`vtk_text`: one ``%`` operation per block)."""
+    significant digits (formatted like :func:`vtk_text`: one ``%`` operation per block; the text
+    the line-by-line ``"v {x:.9g} ..."`` / ``"f {a+1} ..."`` lines give, tests/test_startup_cache.py)."""
     v = np.asarray(v, dtype=float).reshape(-1, 3)
     f = np.asarray(f).reshape(-1, 3)
     return (("v %.9g %.9g %.9g\n" * len(v)) % tuple(v.ravel().tolist())

@@ -231,13 +231,8 @@ class RodController(LeafSystem):
 
     def targets_for(self, s: _CtrlState, u, x):
         """Allocation rows for command u and tip state x (updates the PID states in s)."""
-        statics = {}  # the feed-forward table's wrench at this tick's insertion, interpolated once
-
-        def statics_wrench():
-            if not statics:
-                statics["w"] = self.statics_wrench(float(x[6]))
-            return statics["w"]
-
+        # the feed-forward table's (F, tau) at this tick's insertion, interpolated once
+        statics = self.statics_wrench(float(x[6])) if self.feedforward == "statics" else None
         d = u[1:4]
         nd = np.linalg.norm(d)
         d = d / nd if nd > 1e-12 else s.desired
@@ -258,7 +253,7 @@ class RodController(LeafSystem):
                 aim = unit_vector(d + (e - (e @ tan) * tan) / self.lookahead, "aimed heading", dim=3, tol=1e-12)
             tau = s.pid.update(orientation_error3(h, aim), self.period)
             if self.feedforward == "statics":
-                tau = tau + statics_wrench()[1]
+                tau = tau + statics[1]
             elif self.bending_stiffness > 0:
                 tau = tau + (self.uniform_bending_torque(x[0:3], float(x[6])) if self.feedforward == "uniform_bending"
                              else self.curvature_torque(x[0:3]))
@@ -285,7 +280,7 @@ class RodController(LeafSystem):
                 s_cmd = min(max(float(x[6]) - self.path_q_ref, 0.0), self.path.total_length)
                 f = f + self.axial_gain * (s_cmd - s_tip) * tan
             if self.feedforward == "statics":
-                f = f + statics_wrench()[0]
+                f = f + statics[0]
                 nf = float(np.linalg.norm(f))
                 if nf > self.max_force:  # feed-forward + PID within the force clamp
                     f = f * (self.max_force / nf)

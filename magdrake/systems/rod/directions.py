@@ -6,17 +6,9 @@ import math
 import numpy as np
 
 from ...models.pid import orientation_error
-from ...models.vectors import unit_vector
+from ...models.vectors import cross3, unit_vector
 
 __all__ = ["angle_deg", "bend_direction", "cross3", "orientation_error3"]
-
-
-def cross3(a, b) -> np.ndarray:
-    """a x b of two 3-vectors: the same products and differences as ``np.cross`` (the same
-    value), without its axis handling, which costs ten times the arithmetic for one pair."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def orientation_error3(m, m_des) -> np.ndarray:
